@@ -1,0 +1,3 @@
+from tbi_env.cli import main
+
+raise SystemExit(main())
