@@ -1,0 +1,727 @@
+r"""Random vertical rail irregularity with an arbitrary wavelength interval (paper §2, Eqs. 1–4).
+
+Spectral representation
+-----------------------
+A sample is a sum of cosines on a periodic *long grid* of ``N`` points (a power of two) with
+spacing ``dx`` [m], grid length ``L_g = N·dx``, line frequencies f_k = k/L_g [cycles/m]
+(k = 1 … N/2 − 1; the mean k = 0 and the Nyquist line k = N/2 are never used)::
+
+    r(x) = Σ_k a_k cos(2π f_k (x − x0) + φ_k),     a_k = sqrt(2 S_f(f_k) Δf),   Δf = 1/L_g,
+
+with S_f(f) = 2π S(Ω) the one-sided PSD in m²/(cycles/m), φ_k independent and uniform on [0, 2π).
+It is evaluated with one real inverse FFT (numpy's ``irfft`` convention
+x_n = (1/N) Σ X_k e^{i2πkn/N} with Hermitian mirror) from
+
+    X_k = N e^{iφ_k} sqrt(S_f(f_k) Δf / 2)        (line k in the band, else 0).
+
+**Relation to the paper's Eq. (4)**, X(k) = N ε(k) sqrt(S_v(kΔf) Δf): with a one-sided S and the
+Hermitian mirror that a real signal needs, Eq. (4) read literally gives the variance 2 ∫ S (amplitudes
+too large by √2; physics.md §3.4). Ours differs by the factor 1/√2 inside the root and gives
+
+    var over the long grid = Σ_k a_k²/2 = Σ_k S_f(f_k) Δf = Σ_k S(Ω_k) ΔΩ  ≈ ∫_band S(Ω) dΩ,
+
+exactly (deterministic amplitudes, random phases: no sampling scatter over one grid period), up to the
+midpoint-rule discretisation, which is at most about half a line width Δf of spectrum at each band
+edge. The variance over the shorter *window* scatters about it (long waves are only partly seen).
+
+Wavelength band
+---------------
+``band = (λmin, λmax)`` [m]: line k belongs to the band iff 1/λmax < f_k ≤ 1/λmin, i.e.
+λmin ≤ λ_k < λmax (half-open, so adjacent bands (30, 60), (60, 90) never share a line). All other
+lines carry no energy. Nyquist: ``dx ≤ λmin/2`` is required.
+
+Long grid and window (the sample-length rule)
+---------------------------------------------
+N is the smallest power of two with N·dx ≥ max(10·max(λmax, 150 m), 2·length), or with
+N·dx ≥ ``grid_length`` when that is given (it must be ≥ length). The 150 m floor (the paper's
+longest wavelength and the top of the EN 13848 D3 band) makes the grid — and so the phase series —
+**independent of the band** for every λmax ≤ 150 m; for λmax > 150 m the grid grows with λmax (pin
+it with ``grid_length`` to compare bands). At dx = 0.05 m the default grid is 2¹⁵ points = 1638.4 m:
+the 90–150 m band holds 7 lines, 70–150 m 12, 0.1–30 m almost 16,000. The profile is the first
+``ceil(length/dx) + 1`` grid points, relabelled to start at ``x0`` (so it covers at least
+[x0, x0 + length]); the grid is periodic, so the window is a fair piece of a stationary process.
+
+Sub-interval principle
+----------------------
+A phase is drawn for **every** line k = 1 … N/2 − 1 of the long grid, in that order, by one call
+``rng.random(N/2 − 1)`` (or ``rng.random((size, N/2 − 1))``), whatever the band. Hence, with equally
+seeded generators, the phase of a line does not depend on the band; band samples built from one
+:class:`SpectralSample` (``generate_bands``) sum to the sample over the union of the bands, and
+``generate`` over (min λmin, max λmax) returns that sum (to rounding).
+
+Interpolation
+-------------
+:meth:`Profile.__call__` uses a cubic interpolating spline (``scipy.interpolate.make_interp_spline``,
+k = 3, not-a-knot), built once per Profile. For one cosine of wavelength λ sampled at dx the maximum
+interpolation error relative to its amplitude is about 0.9·(dx/λ)⁴·(2π)⁴/384·… in practice: 3.4e-1 at
+λ/dx = 2, 2.2e-2 at 4, 1.5e-3 at 8, 3.6e-5 at 20, 2.3e-6 at 40 (measured, interior points; see
+``docs/irregularity.md``). Because the spectra fall as Ω⁻⁴ the error on a whole sample is dominated by
+the few shortest lines: for german-low 0.1–30 m at dx = 0.05 m it is ~1e-4 of the RMS. Use
+:meth:`SpectralSample.evaluate` for the exact trigonometric sum.
+
+Randomness comes only from the ``numpy.random.Generator`` passed in.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+from numba import njit
+from scipy.interpolate import make_interp_spline
+
+from tbi_env.physics.spectra import (
+    FRASpectrum,
+    GermanSpectrum,
+    PiecewisePowerSpectrum,
+    Spectrum,
+    check_band,
+    check_positive,
+    spectrum,
+    spectrum_names,
+)
+
+__all__ = [
+    "Spectrum",
+    "GermanSpectrum",
+    "FRASpectrum",
+    "PiecewisePowerSpectrum",
+    "spectrum",
+    "spectrum_names",
+    "Profile",
+    "SpectralSample",
+    "sample_spectrum",
+    "generate",
+    "generate_bands",
+    "band_rms",
+    "grid_points",
+    "LAMBDA_FLOOR",
+    "GRID_FACTOR",
+]
+
+#: Wavelength [m] below which λmax does not change the long grid (see the module docstring).
+LAMBDA_FLOOR = 150.0
+#: The long grid is at least GRID_FACTOR · max(λmax, LAMBDA_FLOOR) long.
+GRID_FACTOR = 10.0
+
+_TWO_PI = 2.0 * math.pi
+_TWO32 = 4294967296.0
+# e^{2πi j/2^16} and e^{2πi j/2^32}, j < 2^16: e^{2πi u} = T_HI[q>>16]·T_LO[q&0xffff]·e^{2πi ε}
+# with q = floor(u·2^32) and ε < 2^-32 (second-order expansion: exact to rounding).
+_J = np.arange(1 << 16, dtype=np.float64)
+_T_HI = np.exp(1j * _TWO_PI * _J / 65536.0)
+_T_LO = np.exp(1j * _TWO_PI * _J / _TWO32)
+del _J
+
+
+@njit(cache=True)
+def _fill_lines(turns, kidx, coef, t_hi, t_lo, out):  # pragma: no cover - compiled
+    """out[i, kidx[j]] = coef[j]·exp(2πi·turns[i, j]) for every sample i and line j.
+
+    turns (m, n) float64 [turns = phase/2π, in [0, 1)]; kidx (n,) int64; coef (n,) float64;
+    out (m, N/2+1) complex128, zero elsewhere.
+    """
+    m, n = turns.shape
+    for i in range(m):
+        for j in range(n):
+            u = turns[i, j]
+            u = u - math.floor(u)
+            s = u * 4294967296.0
+            q = np.int64(s)
+            if q > 4294967295:
+                q = 4294967295
+            e = (s - q) * (6.283185307179586 / 4294967296.0)
+            z = t_hi[q >> 16] * t_lo[q & 65535] * complex(1.0 - 0.5 * e * e, e)
+            out[i, kidx[j]] = coef[j] * z
+
+
+# --------------------------------------------------------------------------------------------
+# validation
+# --------------------------------------------------------------------------------------------
+def _check_rng(rng) -> np.random.Generator:
+    if not isinstance(rng, np.random.Generator):
+        raise TypeError(
+            "rng must be a numpy.random.Generator (e.g. numpy.random.default_rng(seed)), "
+            f"got {type(rng).__name__}"
+        )
+    return rng
+
+
+def _check_size(size) -> int | None:
+    if size is None:
+        return None
+    if isinstance(size, bool) or not isinstance(size, int | np.integer) or size < 1:
+        raise ValueError(f"size must be None or an integer >= 1, got {size!r}")
+    return int(size)
+
+
+def _check_nyquist(dx: float, band: tuple[float, float]) -> None:
+    if dx > band[0] / 2.0 * (1.0 + 1e-12):
+        raise ValueError(
+            f"dx={dx:g} m is too coarse for band lambda_min={band[0]:g} m: "
+            f"need dx <= lambda_min/2 = {band[0] / 2:g} m (Nyquist)"
+        )
+
+
+def _check_bands(bands, name: str = "bands") -> list[tuple[float, float]]:
+    try:
+        items = list(bands)
+    except TypeError:
+        raise ValueError(
+            f"{name} must be a sequence of (lambda_min, lambda_max) pairs, got {bands!r}"
+        ) from None
+    if not items:
+        raise ValueError(f"{name} must hold at least one (lambda_min, lambda_max) band, got {bands!r}")
+    out = [check_band(b, name=f"{name}[{i}]") for i, b in enumerate(items)]
+    return out
+
+
+def _check_sorted_disjoint(bands: list[tuple[float, float]], name: str = "bands") -> None:
+    for i in range(1, len(bands)):
+        if bands[i][0] < bands[i - 1][0]:
+            raise ValueError(
+                f"{name} must be sorted by increasing wavelength, got {bands[i - 1]} before {bands[i]}"
+            )
+        if bands[i][0] < bands[i - 1][1]:
+            raise ValueError(
+                f"{name} must not overlap: {bands[i - 1]} and {bands[i]} share wavelengths "
+                f"(adjacent bands may touch: lambda_min of one = lambda_max of the previous)"
+            )
+
+
+def grid_points(length: float, dx: float, lambda_max: float, grid_length: float | None = None) -> int:
+    """Number N of points of the long grid (a power of two), see the module docstring.
+
+    Parameters
+    ----------
+    length : float
+        Window length [m].
+    dx : float
+        Grid spacing [m].
+    lambda_max : float
+        Longest wavelength of the band [m].
+    grid_length : float, optional
+        Minimum grid length [m] (≥ length); default max(10·max(λmax, 150 m), 2·length).
+    """
+    if grid_length is None:
+        target = max(GRID_FACTOR * max(lambda_max, LAMBDA_FLOOR), 2.0 * length)
+    else:
+        grid_length = check_positive("grid_length", grid_length)
+        if grid_length < length:
+            raise ValueError(f"grid_length must be >= length = {length:g} m, got {grid_length:g} m")
+        target = grid_length
+    n_min = max(int(math.ceil(target / dx - 1e-9)), int(math.ceil(length / dx - 1e-9)) + 1, 4)
+    return 1 << (n_min - 1).bit_length()
+
+
+def _window_points(length: float, dx: float) -> int:
+    return int(math.ceil(length / dx - 1e-9)) + 1
+
+
+def _band_mask(freq: np.ndarray, band: tuple[float, float]) -> np.ndarray:
+    """Lines in the band: 1/λmax < f ≤ 1/λmin (half-open in wavelength: λmin ≤ λ < λmax)."""
+    return (freq > 1.0 / band[1]) & (freq <= 1.0 / band[0])
+
+
+# --------------------------------------------------------------------------------------------
+# Profile
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True, kw_only=True, eq=False)
+class Profile:
+    """A sampled irregularity profile (one sample, or many sharing the positions).
+
+    Attributes
+    ----------
+    x : np.ndarray
+        (n,) positions [m], equally spaced, increasing.
+    r : np.ndarray
+        (n,) irregularity [m], positive upwards; or (size, n) for many samples.
+    band : tuple of float or None
+        Wavelength band (λmin, λmax) [m] the sample was generated for (metadata).
+    spectrum : str or None
+        Name of the spectrum (metadata).
+    """
+
+    x: np.ndarray
+    r: np.ndarray
+    band: tuple[float, float] | None = None
+    spectrum: str | None = None
+
+    def __post_init__(self):
+        x = np.ascontiguousarray(self.x, dtype=np.float64)
+        r = np.ascontiguousarray(self.r, dtype=np.float64)
+        if x.ndim != 1 or x.size < 4:
+            raise ValueError(f"Profile.x must be a 1-D array of >= 4 positions, got shape {x.shape}")
+        if r.ndim not in (1, 2) or r.shape[-1] != x.size:
+            raise ValueError(
+                f"Profile.r must have shape (n,) or (size, n) with n = len(x) = {x.size}, got {r.shape}"
+            )
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(r))):
+            raise ValueError("Profile.x and Profile.r must be finite")
+        if np.any(np.diff(x) <= 0.0):
+            raise ValueError("Profile.x must be strictly increasing")
+        object.__setattr__(self, "x", x)
+        object.__setattr__(self, "r", r)
+
+    @property
+    def dx(self) -> float:
+        """Mean grid spacing [m]."""
+        return float((self.x[-1] - self.x[0]) / (self.x.size - 1))
+
+    @property
+    def size(self) -> int | None:
+        """Number of samples (None for a single sample, r of shape (n,))."""
+        return None if self.r.ndim == 1 else int(self.r.shape[0])
+
+    def __len__(self) -> int:
+        return int(self.x.size)
+
+    def sample(self, i: int) -> Profile:
+        """The i-th sample of a many-samples Profile, as a single-sample Profile."""
+        if self.r.ndim == 1:
+            raise ValueError("sample(i) needs a many-samples Profile (r of shape (size, n))")
+        return Profile(x=self.x, r=self.r[i], band=self.band, spectrum=self.spectrum)
+
+    def rms(self) -> float | np.ndarray:
+        """RMS sqrt(mean(r²)) over the window [m]; shape (size,) for many samples."""
+        return np.sqrt(np.mean(self.r**2, axis=-1))
+
+    @cached_property
+    def _spline(self):
+        return make_interp_spline(self.x, self.r, k=3, axis=-1)
+
+    def __call__(self, x):
+        """Irregularity [m] at arbitrary positions ``x`` [m] (cubic spline), vectorised.
+
+        Returns an array of x's shape (a float for scalar x); (size, *x.shape) for many samples.
+        Raises ValueError for positions outside [x[0], x[-1]] or non-finite positions.
+        """
+        xq = np.asarray(x, dtype=np.float64)
+        lo, hi = self.x[0], self.x[-1]
+        tol = 1e-9 * max(1.0, abs(lo), abs(hi))
+        if not np.all(np.isfinite(xq)) or np.any(xq < lo - tol) or np.any(xq > hi + tol):
+            bad = xq[~(np.isfinite(xq) & (xq >= lo - tol) & (xq <= hi + tol))]
+            raise ValueError(
+                f"x must lie in the profile's range [{lo:g}, {hi:g}] m, got {np.ravel(bad)[:3]!r}"
+            )
+        out = self._spline(np.clip(xq, lo, hi))
+        return float(out) if out.ndim == 0 else out
+
+
+# --------------------------------------------------------------------------------------------
+# SpectralSample
+# --------------------------------------------------------------------------------------------
+FactorLike = float | Callable[[np.ndarray], np.ndarray]
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class SpectralSample:
+    """A sample in the spectral domain: the lines of the long grid that lie in ``band``.
+
+    Build it with :func:`sample_spectrum`. All array attributes are per line (shape (n_lines,))
+    except ``turns`` which is (n_lines,) or (size, n_lines).
+
+    Attributes
+    ----------
+    spectrum : str
+        Name of the spectrum.
+    dx : float
+        Grid spacing [m].
+    x0 : float
+        Start of the window [m] (the grid's x = x0 + n·dx, n = 0 … N − 1).
+    length : float
+        Requested window length [m]; the window holds ``n_window = ceil(length/dx) + 1`` points.
+    band : tuple of float
+        Wavelength band (λmin, λmax) [m] the lines were selected by.
+    n_grid : int
+        Points N of the long (periodic) grid.
+    k : np.ndarray
+        (n_lines,) int64 line indices on the grid, f_k = k/(N·dx).
+    amplitude : np.ndarray
+        (n_lines,) cosine amplitudes a_k [m] (= sqrt(2 S_f(f_k) Δf) unless scaled).
+    turns : np.ndarray
+        Phases divided by 2π, in [0, 1) [1]; (n_lines,) or (size, n_lines).
+    """
+
+    spectrum: str
+    dx: float
+    x0: float
+    length: float
+    band: tuple[float, float]
+    n_grid: int
+    k: np.ndarray
+    amplitude: np.ndarray
+    turns: np.ndarray
+
+    # ---- derived --------------------------------------------------------------------------
+    @property
+    def grid_length(self) -> float:
+        """Length N·dx of the periodic long grid [m]."""
+        return self.n_grid * self.dx
+
+    @property
+    def df(self) -> float:
+        """Line spacing Δf = 1/(N·dx) [cycles/m]."""
+        return 1.0 / self.grid_length
+
+    @property
+    def frequency(self) -> np.ndarray:
+        """(n_lines,) line spatial frequencies f_k [cycles/m]."""
+        return self.k / self.grid_length
+
+    @property
+    def omega(self) -> np.ndarray:
+        """(n_lines,) line spatial angular frequencies Ω_k = 2π f_k [rad/m]."""
+        return _TWO_PI * self.frequency
+
+    @property
+    def wavelength(self) -> np.ndarray:
+        """(n_lines,) line wavelengths λ_k = 1/f_k [m]."""
+        return self.grid_length / self.k
+
+    @property
+    def phase(self) -> np.ndarray:
+        """Phases φ_k = 2π·turns [rad], shape of ``turns``."""
+        return _TWO_PI * self.turns
+
+    @property
+    def n_lines(self) -> int:
+        return int(self.k.size)
+
+    @property
+    def size(self) -> int | None:
+        """Number of samples (None for one sample)."""
+        return None if self.turns.ndim == 1 else int(self.turns.shape[0])
+
+    @property
+    def n_window(self) -> int:
+        """Points of the window profile, ceil(length/dx) + 1."""
+        return _window_points(self.length, self.dx)
+
+    @property
+    def x(self) -> np.ndarray:
+        """(n_window,) window positions [m]."""
+        return self.x0 + self.dx * np.arange(self.n_window)
+
+    @property
+    def variance(self) -> float:
+        """Σ a_k²/2 [m²]: the exact variance of the sample over one period of the long grid."""
+        return float(0.5 * np.sum(self.amplitude**2))
+
+    # ---- spectral-domain operations --------------------------------------------------------
+    def _replace(self, *, k=None, amplitude=None, turns=None, band=None) -> SpectralSample:
+        return SpectralSample(
+            spectrum=self.spectrum,
+            dx=self.dx,
+            x0=self.x0,
+            length=self.length,
+            band=self.band if band is None else band,
+            n_grid=self.n_grid,
+            k=self.k if k is None else k,
+            amplitude=self.amplitude if amplitude is None else amplitude,
+            turns=self.turns if turns is None else turns,
+        )
+
+    def restricted(self, band) -> SpectralSample:
+        """A new sample holding only the lines with λmin ≤ λ_k < λmax (same phases)."""
+        b = check_band(band)
+        m = _band_mask(self.frequency, b)
+        return self._replace(k=self.k[m], amplitude=self.amplitude[m], turns=self.turns[..., m], band=b)
+
+    def variance_in(self, bands) -> np.ndarray:
+        """(n_bands,) exact long-grid variance Σ a_k²/2 [m²] of the lines in each band."""
+        bl = _check_bands(bands)
+        f = self.frequency
+        return np.array([0.5 * np.sum(self.amplitude[_band_mask(f, b)] ** 2) for b in bl])
+
+    def scaled(self, factors: Mapping[tuple[float, float], FactorLike]) -> SpectralSample:
+        """A new sample whose line amplitudes in each band are multiplied by a factor.
+
+        Parameters
+        ----------
+        factors : mapping
+            ``{(λmin, λmax): factor}``; ``factor`` is a float ≥ 0 [1] or a callable of the line
+            wavelengths [m] (an array, vectorised) returning factors ≥ 0 (e.g. a wavelength-dependent
+            maintenance transfer function). Bands must not overlap; lines outside every band keep
+            their amplitude. Phases are untouched.
+
+        Returns
+        -------
+        SpectralSample
+        """
+        if not isinstance(factors, Mapping):
+            raise ValueError(
+                f"factors must be a mapping {{(lambda_min, lambda_max): factor}}, got {factors!r}"
+            )
+        bands = [check_band(b, name="factors band") for b in factors]
+        order = sorted(range(len(bands)), key=lambda i: bands[i])
+        _check_sorted_disjoint([bands[i] for i in order], name="factors bands")
+        amp = self.amplitude.copy()
+        f = self.frequency
+        for b, fac in zip(bands, factors.values(), strict=True):
+            m = _band_mask(f, b)
+            if callable(fac):
+                val = np.broadcast_to(np.asarray(fac(self.wavelength[m]), dtype=float), (int(m.sum()),))
+            else:
+                try:
+                    val = np.asarray(float(fac))
+                except (TypeError, ValueError):
+                    raise ValueError(
+                        f"factor for band {b} must be a float or a callable, got {fac!r}"
+                    ) from None
+            if not np.all(np.isfinite(val)) or np.any(val < 0.0):
+                raise ValueError(f"factor for band {b} must be finite and >= 0, got {np.ravel(val)[:3]!r}")
+            amp[m] = amp[m] * val
+        return self._replace(amplitude=amp)
+
+    # ---- time/space domain -----------------------------------------------------------------
+    def _synthesize(self, n_out: int) -> np.ndarray:
+        turns = self.turns if self.turns.ndim == 2 else self.turns[None, :]
+        out = _synthesize(turns, self.k, self.amplitude, self.n_grid, n_out)
+        return out if self.turns.ndim == 2 else out[0]
+
+    def profile(self, *, full_grid: bool = False) -> Profile:
+        """The sample in space by one inverse FFT on the long grid.
+
+        Parameters
+        ----------
+        full_grid : bool
+            False (default): the window, ``n_window`` points from x0. True: the whole periodic long
+            grid, N points from x0 (over which the variance is exactly :attr:`variance`).
+        """
+        n = self.n_grid if full_grid else self.n_window
+        r = self._synthesize(n)
+        x = self.x0 + self.dx * np.arange(n)
+        return Profile(x=x, r=r, band=self.band, spectrum=self.spectrum)
+
+    def band_rms(self, bands) -> np.ndarray:
+        """RMS [m] over the window of the component of each band (exact, from the lines).
+
+        Returns shape (n_bands,), or (size, n_bands) for many samples. The RMS is
+        sqrt(mean(r_b²)) over the window's points (no mean removed).
+        """
+        bl = _check_bands(bands)
+        return np.stack([self.restricted(b).profile().rms() for b in bl], axis=-1)
+
+    def evaluate(self, x) -> np.ndarray:
+        """Exact trigonometric sum Σ a_k cos(2π f_k (x − x0) + φ_k) [m] at positions ``x`` [m].
+
+        Slow (O(n_lines · len(x))); the reference for tests and for off-grid checks. Works at any x
+        (the sample is periodic with the grid length).
+        """
+        xq = np.asarray(x, dtype=np.float64)
+        arg = _TWO_PI * np.multiply.outer(xq - self.x0, self.frequency)  # (*x.shape, n_lines)
+        if self.turns.ndim == 1:
+            return np.cos(arg + self.phase) @ self.amplitude
+        return np.stack([np.cos(arg + ph) @ self.amplitude for ph in self.phase])
+
+
+def _chunk_rows(n_grid: int) -> int:
+    return max(1, (1 << 21) // (n_grid // 2 + 1))  # ~32 MB of complex spectrum per chunk
+
+
+def _synthesize(
+    turns: np.ndarray, k: np.ndarray, amplitude: np.ndarray, n_grid: int, n_out: int
+) -> np.ndarray:
+    """(m, n_out) profiles from (m, n_lines) turns: irfft of X_k = N (a_k/2) e^{2πi turns}."""
+    m = turns.shape[0]
+    coef = (0.5 * n_grid) * np.ascontiguousarray(amplitude, dtype=np.float64)
+    kidx = np.ascontiguousarray(k, dtype=np.int64)
+    out = np.empty((m, n_out))
+    rows = _chunk_rows(n_grid)
+    for i0 in range(0, m, rows):
+        t = np.ascontiguousarray(turns[i0 : i0 + rows])
+        spec = np.zeros((t.shape[0], n_grid // 2 + 1), dtype=np.complex128)
+        if kidx.size:
+            _fill_lines(t, kidx, coef, _T_HI, _T_LO, spec)
+        out[i0 : i0 + rows] = np.fft.irfft(spec, n=n_grid, axis=-1)[:, :n_out]
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# public generators
+# --------------------------------------------------------------------------------------------
+def _prepare(S, length, dx, band, x0, grid_length):
+    S = spectrum(S)
+    length = check_positive("length", length)
+    dx = check_positive("dx", dx)
+    band = check_band(band)
+    try:
+        x0 = float(x0)
+    except (TypeError, ValueError):
+        raise ValueError(f"x0 must be a finite number [m], got {x0!r}") from None
+    if not math.isfinite(x0):
+        raise ValueError(f"x0 must be a finite number [m], got {x0!r}")
+    _check_nyquist(dx, band)
+    n_grid = grid_points(length, dx, band[1], grid_length)
+    kall = np.arange(1, n_grid // 2, dtype=np.int64)  # every line but mean and Nyquist
+    freq = kall / (n_grid * dx)
+    mask = _band_mask(freq, band)
+    if not mask.any():
+        raise ValueError(
+            f"band {band} m holds no spectral line of the {n_grid * dx:g} m grid "
+            f"(line spacing {1 / (n_grid * dx):.3g} 1/m): widen the band or raise grid_length"
+        )
+    k = kall[mask]
+    amp = np.sqrt(2.0 * S.psd_cycles(freq[mask]) / (n_grid * dx))
+    return S, length, dx, band, x0, n_grid, mask, k, amp
+
+
+def sample_spectrum(
+    spectrum: Spectrum | str,
+    *,
+    length: float,
+    dx: float,
+    band: tuple[float, float],
+    rng: np.random.Generator,
+    x0: float = 0.0,
+    size: int | None = None,
+    grid_length: float | None = None,
+) -> SpectralSample:
+    """Draw a random-phase spectral sample of ``spectrum`` over the wavelength ``band``.
+
+    Parameters
+    ----------
+    spectrum : Spectrum or str
+        The PSD (or a preset name, see :func:`spectrum_names`).
+    length : float
+        Window length [m] (> 0).
+    dx : float
+        Grid spacing [m] (> 0, ≤ λmin/2).
+    band : tuple of float
+        Wavelength interval (λmin, λmax) [m].
+    rng : numpy.random.Generator
+        The only source of randomness: one ``rng.random`` call over all N/2 − 1 lines.
+    x0 : float
+        Start of the window [m].
+    size : int, optional
+        Number of independent samples (phases of shape (size, n_lines)); None for one.
+    grid_length : float, optional
+        Minimum long-grid length [m]; default see :func:`grid_points`.
+
+    Returns
+    -------
+    SpectralSample
+    """
+    S, length, dx, band, x0, n_grid, mask, k, amp = _prepare(spectrum, length, dx, band, x0, grid_length)
+    size = _check_size(size)
+    _check_rng(rng)
+    n_all = n_grid // 2 - 1
+    u = rng.random(n_all if size is None else (size, n_all))
+    return SpectralSample(
+        spectrum=S.name,
+        dx=dx,
+        x0=x0,
+        length=length,
+        band=band,
+        n_grid=n_grid,
+        k=k,
+        amplitude=amp,
+        turns=np.ascontiguousarray(u[..., mask]),
+    )
+
+
+def generate(
+    spectrum: Spectrum | str,
+    *,
+    length: float,
+    dx: float,
+    band: tuple[float, float],
+    rng: np.random.Generator,
+    x0: float = 0.0,
+    size: int | None = None,
+    grid_length: float | None = None,
+) -> Profile:
+    """Random irregularity profile over the window [x0, x0 + length] [m].
+
+    Same parameters as :func:`sample_spectrum`; equals ``sample_spectrum(...).profile()``.
+    With ``size`` = m the result's ``r`` has shape (m, n) and row i equals the i-th of m successive
+    single samples drawn from the same generator; the phases are drawn and transformed in chunks, so
+    1,000 samples of 240 m at dx = 0.05 m need ~40 MB and well under a second (``bench/irregularity.py``).
+    """
+    size = _check_size(size)
+    if size is None:
+        return sample_spectrum(
+            spectrum, length=length, dx=dx, band=band, rng=rng, x0=x0, grid_length=grid_length
+        ).profile()
+    S, length, dx, band, x0, n_grid, mask, k, amp = _prepare(spectrum, length, dx, band, x0, grid_length)
+    _check_rng(rng)
+    n_all = n_grid // 2 - 1
+    n_win = _window_points(length, dx)
+    rows = _chunk_rows(n_grid)
+    r = np.empty((size, n_win))
+    for i0 in range(0, size, rows):
+        m = min(rows, size - i0)
+        u = rng.random((m, n_all))  # same stream as one (size, n_all) draw
+        r[i0 : i0 + m] = _synthesize(u[:, mask], k, amp, n_grid, n_win)
+    return Profile(x=x0 + dx * np.arange(n_win), r=r, band=band, spectrum=S.name)
+
+
+def generate_bands(
+    spectrum: Spectrum | str,
+    *,
+    length: float,
+    dx: float,
+    bands: Sequence[tuple[float, float]],
+    rng: np.random.Generator,
+    x0: float = 0.0,
+    size: int | None = None,
+    grid_length: float | None = None,
+) -> list[Profile]:
+    """Sub-interval samples sharing one random phase series (paper §2, Fig. 1).
+
+    ``bands`` must be sorted by wavelength and must not overlap (they may touch). One spectral sample
+    over (min λmin, max λmax) is drawn with the same rng call as :func:`generate` would make, then
+    each band's lines are transformed separately. For contiguous bands the profiles sum to
+    ``generate(..., band=(min λmin, max λmax))`` with an equally seeded rng (to rounding).
+
+    Returns
+    -------
+    list of Profile
+        One per band, in the given order.
+    """
+    bl = _check_bands(bands)
+    _check_sorted_disjoint(bl)
+    full = (min(b[0] for b in bl), max(b[1] for b in bl))
+    spec = sample_spectrum(
+        spectrum, length=length, dx=dx, band=full, rng=rng, x0=x0, size=size, grid_length=grid_length
+    )
+    return [
+        Profile(x=p.x, r=p.r, band=b, spectrum=p.spectrum)
+        for b, p in ((b, spec.restricted(b).profile()) for b in bl)
+    ]
+
+
+def band_rms(profile: Profile, bands) -> np.ndarray:
+    """Measured RMS [m] of a Profile in each wavelength band (FFT band-pass of the samples).
+
+    The profile's samples (window only, uniform spacing required) are transformed with ``rfft``;
+    the RMS of band b is sqrt(mean(r_b²)) of the band-passed signal, computed by Parseval from the
+    bins with λmin ≤ λ < λmax. Wavelengths longer than the window are not resolved (a 240 m window
+    has bins at 240, 120, 80 … m), so long bands are only estimated; see
+    :meth:`SpectralSample.band_rms` for the exact per-band RMS of a generated sample.
+
+    Returns
+    -------
+    np.ndarray
+        (n_bands,), or (size, n_bands) for a many-samples Profile.
+    """
+    if not isinstance(profile, Profile):
+        raise TypeError(f"profile must be a Profile, got {type(profile).__name__}")
+    bl = _check_bands(bands)
+    x = profile.x
+    dx = profile.dx
+    if np.max(np.abs(np.diff(x) - dx)) > 1e-6 * dx:
+        raise ValueError("band_rms needs an equally spaced profile (Profile.x)")
+    n = x.size
+    X = np.fft.rfft(profile.r, axis=-1)
+    w = np.full(X.shape[-1], 2.0)
+    w[0] = 1.0
+    if n % 2 == 0:
+        w[-1] = 1.0
+    p = w * np.abs(X) ** 2 / n**2  # (…, n_bins) [m²] contribution to mean(r²)
+    f = np.fft.rfftfreq(n, dx)
+    return np.sqrt(np.stack([p[..., _band_mask(f, b)].sum(axis=-1) for b in bl], axis=-1))
