@@ -1,0 +1,14 @@
+"""Maintenance policies and the benchmark for ``tbi_env/TrackMaintenance-v0``.
+
+- :mod:`agents.baselines` — do-nothing, treat-everything, random, condition-based threshold.
+- :mod:`agents.grid_search` — the best threshold policy by a grid search on the train split.
+- :mod:`agents.oracle` — exhaustive search over all actions with the true irregularity.
+- :mod:`agents.evaluation` — the one evaluation path (fixed scenarios, common random numbers).
+- :mod:`agents.stats` — bootstrap CIs, interquartile mean.
+- :mod:`agents.benchmark` — ``python -m agents.benchmark``: the benchmark table, CSV and plot.
+- :mod:`agents.ppo` — helpers for training PPO (used by ``train.py``).
+
+Importing :mod:`agents` is cheap; submodules load what they need.
+"""
+
+__all__ = ["baselines", "benchmark", "evaluation", "grid_search", "oracle", "ppo", "stats"]

@@ -1,0 +1,362 @@
+"""One evaluation path for every policy: baselines, the oracle and saved PPO models.
+
+Every policy is run on the same fixed, versioned scenarios of one split
+(``env.reset(options={"scenario": k, "split": split})``), one episode per scenario — common random
+numbers: speed, track condition, irregularity sample and measurement noise are identical for every
+policy, so per-scenario differences are paired.
+
+The loop is the SB3 one (``predict`` → ``step``); a *privileged* policy (the oracle) additionally gets
+``policy.observe_env(env)`` before each ``predict`` to look at the true state. Nothing else differs.
+
+Episodes can be spread over worker processes (:func:`evaluate_policies`, ``n_workers``); results do not
+depend on the number of workers or the order (each scenario is reset explicitly, the random baseline
+seeds each draw from the observation).
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import csv
+import math
+import multiprocessing as mp
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "ENV_ID",
+    "EpisodeRecord",
+    "SB3Policy",
+    "env_limits",
+    "evaluate_policy",
+    "evaluate_policies",
+    "make_eval_env",
+    "read_csv",
+    "set_single_thread",
+    "write_csv",
+]
+
+ENV_ID = "tbi_env/TrackMaintenance-v0"
+
+
+def set_single_thread() -> None:
+    """One BLAS/OpenMP/numba/torch thread in this process (call in every worker)."""
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+    try:
+        import torch
+
+        torch.set_num_threads(1)
+    except Exception:  # pragma: no cover - torch is optional for the baselines
+        pass
+
+
+def make_eval_env(env_kwargs: Mapping[str, Any] | None = None):
+    """``gymnasium.make(ENV_ID, **env_kwargs)`` (registers the env by importing tbi_env)."""
+    import gymnasium
+
+    import tbi_env  # noqa: F401  (registration)
+
+    return gymnasium.make(ENV_ID, **dict(env_kwargs or {}))
+
+
+def env_limits(env) -> dict[str, float]:
+    """The env's own limits: car body acceleration [m/s²] and unloading ratio [-]."""
+    u = env.unwrapped
+    return {
+        "carbody_acceleration_limit": float(u.carbody_acceleration_limit),
+        "unloading_ratio_limit": float(u.unloading_ratio_limit),
+    }
+
+
+@dataclass(frozen=True, kw_only=True)
+class EpisodeRecord:
+    """One evaluated episode (one scenario) of one policy; one CSV row.
+
+    With ``passages > 1`` the episode has several steps: costs and reward terms are summed, the
+    exceedance fields count passages.
+    """
+
+    policy: str
+    split: str
+    scenario: int
+    episode_return: float  # sum of rewards [-]
+    n_passages: int  # steps in the episode [-]
+    maintenance_cost_eur: float  # summed over passages [EUR]
+    reward_cost: float  # summed reward terms [-]
+    reward_comfort: float
+    reward_safety: float
+    carbody_acceleration_max: float  # max over passages [m/s^2]
+    unloading_ratio_max: float  # max over passages [-]
+    carbody_exceedances: int  # passages with car body acceleration above the limit [-]
+    unloading_exceedances: int  # passages with unloading ratio above the limit [-]
+    wheel_jumps: int  # passages in which a wheel lost contact [-]
+    speed_kmh: float  # train speed of the first passage [km/h]
+    actions: str  # actions per passage, digits per band (0 leave, 1 grind, 2 tamp), ";" between passages
+
+
+def evaluate_policy(
+    policy,
+    scenarios: Sequence[int],
+    *,
+    split: str = "test",
+    env=None,
+    env_kwargs: Mapping[str, Any] | None = None,
+    name: str | None = None,
+    deterministic: bool = True,
+    progress=None,
+) -> list[EpisodeRecord]:
+    """Run ``policy`` for one episode on each scenario of ``split``.
+
+    Parameters
+    ----------
+    policy : object with ``predict``
+        Baseline, oracle, :class:`SB3Policy` or an SB3 model.
+    scenarios : sequence of int
+        Scenario indices of the split.
+    split : {"train", "validation", "test"}
+    env : gymnasium.Env, optional
+        Environment to use; made from ``env_kwargs`` when None (and closed afterwards).
+    name : str, optional
+        Policy name for the records (default ``policy.name`` or the class name).
+    progress : callable, optional
+        Called with no argument after each episode.
+    """
+    own_env = env is None
+    if own_env:
+        env = make_eval_env(env_kwargs)
+    try:
+        limits = env_limits(env)
+        pname = name or getattr(policy, "name", None) or type(policy).__name__
+        records = []
+        for k in scenarios:
+            records.append(_run_episode(policy, env, int(k), split, pname, limits, deterministic))
+            if progress is not None:
+                progress()
+        return records
+    finally:
+        if own_env:
+            env.close()
+
+
+def _run_episode(policy, env, k, split, pname, limits, deterministic) -> EpisodeRecord:
+    obs, _ = env.reset(options={"scenario": k, "split": split})
+    state, episode_start = None, np.ones((1,), dtype=bool)
+    ret = cost = rc = rcf = rs = 0.0
+    cb_max = ur_max = 0.0
+    n = cb_ex = ur_ex = jumps = 0
+    speed = math.nan
+    acts = []
+    done = False
+    while not done:
+        if hasattr(policy, "observe_env"):
+            policy.observe_env(env)
+        action, state = policy.predict(obs, state=state, episode_start=episode_start, deterministic=deterministic)
+        action = np.asarray(action, dtype=np.int64).reshape(-1)
+        obs, reward, terminated, truncated, info = env.step(action)
+        episode_start = np.zeros((1,), dtype=bool)
+        done = bool(terminated or truncated)
+        n += 1
+        ret += float(reward)
+        cost += float(info["maintenance_cost_eur"])
+        rc += float(info["reward_cost"])
+        rcf += float(info["reward_comfort"])
+        rs += float(info["reward_safety"])
+        cb = float(info["carbody_acceleration_max"])
+        ur = float(info["unloading_ratio_max"])
+        cb_max, ur_max = max(cb_max, cb), max(ur_max, ur)
+        cb_ex += int(cb > limits["carbody_acceleration_limit"])
+        ur_ex += int(ur > limits["unloading_ratio_limit"])
+        jumps += int(bool(info["contact_lost"]))
+        if n == 1:
+            speed = float(info["speed_kmh"])
+        acts.append("".join(str(int(a)) for a in action))
+    return EpisodeRecord(
+        policy=pname,
+        split=split,
+        scenario=k,
+        episode_return=ret,
+        n_passages=n,
+        maintenance_cost_eur=cost,
+        reward_cost=rc,
+        reward_comfort=rcf,
+        reward_safety=rs,
+        carbody_acceleration_max=cb_max,
+        unloading_ratio_max=ur_max,
+        carbody_exceedances=cb_ex,
+        unloading_exceedances=ur_ex,
+        wheel_jumps=jumps,
+        speed_kmh=speed,
+        actions=";".join(acts),
+    )
+
+
+class SB3Policy:
+    """A saved stable-baselines3 model as a picklable policy (loaded lazily, e.g. in a worker).
+
+    Parameters
+    ----------
+    path : str or Path
+        ``.zip`` written by ``model.save``. A ``vecnormalize.pkl`` next to it (written by train.py when
+        observation normalisation is on) is applied to the observations.
+    name : str, optional
+        Name in the benchmark table (default ``"ppo:<file stem>"``).
+    """
+
+    def __init__(self, path, name: str | None = None):
+        self.path = Path(path)
+        if not self.path.is_file():
+            raise ValueError(f"path: no saved model at {str(self.path)!r}")
+        self.name = name or f"ppo:{self.path.parent.name}/{self.path.stem}"
+        self._model = None
+        self._obs_rms = None
+
+    def __getstate__(self):
+        return {"path": self.path, "name": self.name}
+
+    def __setstate__(self, state):
+        self.path, self.name = state["path"], state["name"]
+        self._model = self._obs_rms = None
+
+    def _load(self):
+        if self._model is None:
+            from stable_baselines3.common.base_class import BaseAlgorithm  # noqa: F401
+            from stable_baselines3 import PPO
+
+            self._model = PPO.load(str(self.path), device="cpu")
+            vn = self.path.parent / "vecnormalize.pkl"
+            if vn.is_file():
+                import pickle
+
+                with open(vn, "rb") as fh:
+                    vec = pickle.load(fh)
+                if getattr(vec, "norm_obs", False):
+                    self._obs_rms = (vec.obs_rms, vec.epsilon, vec.clip_obs)
+        return self._model
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        model = self._load()
+        obs = np.asarray(observation, dtype=np.float32)
+        if self._obs_rms is not None:
+            rms, eps, clip = self._obs_rms
+            obs = np.clip((obs - rms.mean) / np.sqrt(rms.var + eps), -clip, clip).astype(np.float32)
+        return model.predict(obs, state=state, episode_start=episode_start, deterministic=deterministic)
+
+
+# --------------------------------------------------------------------------------------------------
+# Parallel evaluation
+# --------------------------------------------------------------------------------------------------
+def _worker_init():
+    set_single_thread()
+
+
+def _eval_chunk(payload):
+    policy, scenarios, split, env_kwargs, name = payload
+    return evaluate_policy(policy, scenarios, split=split, env_kwargs=env_kwargs, name=name)
+
+
+def evaluate_policies(
+    policies: Mapping[str, Any],
+    scenarios: Sequence[int],
+    *,
+    split: str = "test",
+    env_kwargs: Mapping[str, Any] | None = None,
+    n_workers: int = 2,
+    chunk: int = 4,
+    progress: bool = False,
+) -> list[EpisodeRecord]:
+    """Evaluate several policies on the same scenarios; episodes spread over ``n_workers`` processes.
+
+    Parameters
+    ----------
+    policies : mapping name -> policy
+        Picklable policies (baselines, :class:`agents.oracle.OraclePolicy`, :class:`SB3Policy`).
+    n_workers : int
+        Worker processes (>= 1; 1 runs in this process).
+    chunk : int
+        Scenarios per task sent to a worker.
+
+    Returns
+    -------
+    list of EpisodeRecord
+        Ordered by policy (in the mapping's order), then scenario.
+    """
+    if int(n_workers) < 1:
+        raise ValueError(f"n_workers must be >= 1, got {n_workers}")
+    if int(chunk) < 1:
+        raise ValueError(f"chunk must be >= 1, got {chunk}")
+    scenarios = [int(k) for k in scenarios]
+    tasks = [
+        (pol, scenarios[i : i + chunk], split, dict(env_kwargs or {}), name)
+        for name, pol in policies.items()
+        for i in range(0, len(scenarios), chunk)
+    ]
+    bar = _bar(len(tasks) * chunk, progress)
+    results: list[list[EpisodeRecord]] = [None] * len(tasks)  # type: ignore[list-item]
+    if int(n_workers) == 1:
+        env = make_eval_env(env_kwargs)
+        try:
+            for i, (pol, sc, sp, _, name) in enumerate(tasks):
+                results[i] = evaluate_policy(pol, sc, split=sp, env=env, name=name)
+                bar.update(len(sc))
+        finally:
+            env.close()
+    else:
+        ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
+        with cf.ProcessPoolExecutor(max_workers=int(n_workers), mp_context=ctx, initializer=_worker_init) as ex:
+            futs = {ex.submit(_eval_chunk, t): i for i, t in enumerate(tasks)}
+            for fut in cf.as_completed(futs):
+                i = futs[fut]
+                results[i] = fut.result()
+                bar.update(len(tasks[i][1]))
+    bar.close()
+    return [r for chunk_records in results for r in chunk_records]
+
+
+class _NoBar:
+    def update(self, n=1):
+        pass
+
+    def close(self):
+        pass
+
+
+def _bar(total, progress):
+    if not progress:
+        return _NoBar()
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc="episodes", unit="ep")
+
+
+# --------------------------------------------------------------------------------------------------
+# CSV
+# --------------------------------------------------------------------------------------------------
+CSV_FIELDS = tuple(f.name for f in fields(EpisodeRecord))
+
+
+def write_csv(records: Sequence[EpisodeRecord], path) -> Path:
+    """Write per-episode records to CSV (one row per policy and scenario)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=CSV_FIELDS)
+        w.writeheader()
+        for r in records:
+            w.writerow(asdict(r))
+    return path
+
+
+def read_csv(path) -> list[EpisodeRecord]:
+    """Read records written by :func:`write_csv`."""
+    types = {f.name: f.type for f in fields(EpisodeRecord)}
+    conv = {"str": str, "int": int, "float": float}
+    out = []
+    with open(path, newline="") as fh:
+        for row in csv.DictReader(fh):
+            out.append(EpisodeRecord(**{k: conv[types[k]](v) for k, v in row.items()}))
+    return out

@@ -1,0 +1,303 @@
+"""Best threshold policy by a documented grid search on the TRAINING scenarios only.
+
+The grid
+--------
+The :class:`~agents.baselines.ThresholdPolicy` limits (:func:`~agents.baselines.default_limits_mm`) are
+scaled by three parameters; every combination is tried:
+
+========================  ===============================================  =============================
+parameter                 values                                           meaning
+========================  ===============================================  =============================
+``scale_tamp``            0.5, 0.7, 1.0, 1.4, 2.0, 2.8, 4.0, inf           multiplier on the limits of
+                                                                           the tamped bands (inf: never)
+``scale_grind``           0.5, 1.0, 2.0, 4.0, inf                          multiplier on the limits of
+                                                                           the ground bands
+``speed_exponent``        0.0, 0.7, 1.5                                    limit ∝ (300 km/h / V)^p
+========================  ===============================================  =============================
+
+120 threshold policies. The objective is the mean episode return on the first ``n_scenarios`` scenarios
+of the **train** split (the validation split is used for PPO model selection, the test split by
+nobody but the benchmark). Ties go to the earlier grid point (the listed order: cheaper, less
+treatment first is *not* implied; the order is the table order).
+
+Exact and cheap
+---------------
+A threshold policy is a deterministic function of the observation, so on a given scenario every grid
+point produces one of a few distinct actions. The search therefore (1) resets each training scenario
+once to get its observation, (2) computes every grid point's action on every scenario, (3) runs the real
+environment once per *distinct* (scenario, action) pair — in parallel — and (4) scores each grid point
+from that table. The returns are those of the full environment step (no surrogate), and the cost is the
+number of distinct pairs, typically a small multiple of the number of scenarios rather than 120 times it.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import itertools
+import json
+import math
+import multiprocessing as mp
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents.baselines import GRIND, ObservationLayout, ThresholdPolicy
+
+__all__ = [
+    "DEFAULT_GRID",
+    "GridResult",
+    "grid_points",
+    "grid_search",
+    "search_threshold_policy",
+    "threshold_policy_from_params",
+]
+
+DEFAULT_GRID: dict[str, tuple[float, ...]] = {
+    "scale_tamp": (0.5, 0.7, 1.0, 1.4, 2.0, 2.8, 4.0, math.inf),
+    "scale_grind": (0.5, 1.0, 2.0, 4.0, math.inf),
+    "speed_exponent": (0.0, 0.7, 1.5),
+}
+
+
+def grid_points(grid: Mapping[str, Sequence[float]] = DEFAULT_GRID) -> list[dict[str, float]]:
+    """All combinations of the grid, in lexicographic order of the keys as given."""
+    keys = list(grid)
+    for k in keys:
+        if len(grid[k]) == 0:
+            raise ValueError(f"grid[{k!r}] must not be empty")
+    return [dict(zip(keys, vals, strict=True)) for vals in itertools.product(*(grid[k] for k in keys))]
+
+
+def threshold_policy_from_params(
+    layout: ObservationLayout, limits_mm, methods, params: Mapping[str, float], name: str = "threshold-tuned"
+) -> ThresholdPolicy:
+    """The threshold policy of one grid point."""
+    unknown = set(params) - {"scale_tamp", "scale_grind", "speed_exponent"}
+    if unknown:
+        raise ValueError(f"unknown grid parameter(s) {sorted(unknown)}")
+    scale = np.where(
+        np.asarray(methods) == GRIND, params.get("scale_grind", 1.0), params.get("scale_tamp", 1.0)
+    ).astype(float)
+    return ThresholdPolicy(
+        layout,
+        limits_mm,
+        methods,
+        scale=scale,
+        speed_exponent=float(params.get("speed_exponent", 0.7)),
+        name=name,
+    )
+
+
+@dataclass(frozen=True, kw_only=True)
+class GridResult:
+    """Outcome of a grid search.
+
+    Attributes
+    ----------
+    best_params : dict
+        The chosen grid point.
+    best_mean_return : float
+        Its mean return on the search scenarios [-].
+    table : list of dict
+        Every grid point with its mean return, in grid order.
+    n_evaluations : int
+        Distinct (scenario, action) pairs actually simulated.
+    scenarios : list of int
+        The train-split scenarios used.
+    """
+
+    best_params: dict
+    best_mean_return: float
+    table: list
+    n_evaluations: int
+    scenarios: list
+    split: str = "train"
+    wall_time_s: float = 0.0
+
+    def to_json(self) -> dict:
+        def enc(v):
+            return "inf" if isinstance(v, float) and math.isinf(v) else v
+
+        return {
+            "split": self.split,
+            "scenarios": list(self.scenarios),
+            "best_params": {k: enc(v) for k, v in self.best_params.items()},
+            "best_mean_return": self.best_mean_return,
+            "n_evaluations": self.n_evaluations,
+            "wall_time_s": self.wall_time_s,
+            "table": [{k: enc(v) for k, v in row.items()} for row in self.table],
+        }
+
+    @staticmethod
+    def from_json(d: Mapping[str, Any]) -> GridResult:
+        def dec(v):
+            return math.inf if v == "inf" else v
+
+        return GridResult(
+            best_params={k: dec(v) for k, v in d["best_params"].items()},
+            best_mean_return=float(d["best_mean_return"]),
+            table=[{k: dec(v) for k, v in row.items()} for row in d["table"]],
+            n_evaluations=int(d["n_evaluations"]),
+            scenarios=list(d["scenarios"]),
+            split=d.get("split", "train"),
+            wall_time_s=float(d.get("wall_time_s", 0.0)),
+        )
+
+
+def grid_search(
+    make_policy: Callable[[Mapping[str, float]], Any],
+    observations: Mapping[int, np.ndarray],
+    evaluate: Callable[[list[tuple[int, tuple[int, ...]]]], list[float]],
+    grid: Mapping[str, Sequence[float]] = DEFAULT_GRID,
+    *,
+    scenarios_label: str = "train",
+) -> GridResult:
+    """Generic grid search over deterministic observation → action policies.
+
+    Parameters
+    ----------
+    make_policy : callable
+        Grid point (dict) → policy with ``predict``.
+    observations : mapping scenario -> observation
+        The (first) observation of each search scenario.
+    evaluate : callable
+        List of distinct ``(scenario, action)`` pairs → list of episode returns (same order).
+    grid : mapping
+        Parameter name → values.
+    """
+    t0 = time.perf_counter()
+    points = grid_points(grid)
+    scen = list(observations)
+    if not scen:
+        raise ValueError("observations must hold at least one scenario")
+    obs = np.stack([np.asarray(observations[k], dtype=np.float32) for k in scen])
+    actions_per_point = []
+    pairs: dict[tuple[int, tuple[int, ...]], int] = {}
+    for p in points:
+        acts, _ = make_policy(p).predict(obs, deterministic=True)
+        acts = [tuple(int(a) for a in row) for row in np.asarray(acts)]
+        actions_per_point.append(acts)
+        for k, a in zip(scen, acts, strict=True):
+            pairs.setdefault((k, a), len(pairs))
+    pair_list = list(pairs)
+    returns = np.asarray(evaluate(pair_list), dtype=float)
+    if returns.shape != (len(pair_list),) or not np.all(np.isfinite(returns)):
+        raise ValueError("evaluate must return one finite return per (scenario, action) pair")
+    table = []
+    for p, acts in zip(points, actions_per_point, strict=True):
+        r = [returns[pairs[(k, a)]] for k, a in zip(scen, acts, strict=True)]
+        table.append({**p, "mean_return": float(np.mean(r))})
+    best = int(np.argmax([row["mean_return"] for row in table]))  # first maximum wins ties
+    return GridResult(
+        best_params=dict(points[best]),
+        best_mean_return=table[best]["mean_return"],
+        table=table,
+        n_evaluations=len(pair_list),
+        scenarios=scen,
+        split=scenarios_label,
+        wall_time_s=time.perf_counter() - t0,
+    )
+
+
+# --------------------------------------------------------------------------------------------------
+# On the real environment
+# --------------------------------------------------------------------------------------------------
+def _first_observations(env_kwargs, split, scenarios):
+    from agents.evaluation import make_eval_env
+
+    env = make_eval_env(env_kwargs)
+    try:
+        out = {}
+        for k in scenarios:
+            obs, _ = env.reset(options={"scenario": int(k), "split": split})
+            out[int(k)] = obs
+        return out
+    finally:
+        env.close()
+
+
+def _eval_pairs(payload):
+    env_kwargs, split, pairs = payload
+    from agents.evaluation import make_eval_env
+
+    env = make_eval_env(env_kwargs)
+    try:
+        out = []
+        for k, a in pairs:
+            env.reset(options={"scenario": int(k), "split": split})
+            ret, done = 0.0, False
+            while not done:  # sequential mode: the same action every passage
+                _, r, term, trunc, _ = env.step(np.asarray(a, dtype=np.int64))
+                ret += float(r)
+                done = bool(term or trunc)
+            out.append(ret)
+        return out
+    finally:
+        env.close()
+
+
+def search_threshold_policy(
+    layout: ObservationLayout,
+    limits_mm,
+    methods,
+    *,
+    env_kwargs: Mapping[str, Any] | None = None,
+    scenarios: Sequence[int] = range(32),
+    grid: Mapping[str, Sequence[float]] = DEFAULT_GRID,
+    n_workers: int = 2,
+    split: str = "train",
+) -> GridResult:
+    """Grid search of the threshold policy on the real environment (train split by default).
+
+    With ``passages > 1`` an evaluated pair applies the first-passage action at every passage, which is
+    what a threshold policy does only approximately (its observation changes); the search is exact for
+    the default single-passage episodes.
+    """
+    if split == "test":
+        raise ValueError("split: the grid search must never use the test split")
+    from agents.evaluation import set_single_thread
+
+    set_single_thread()
+    env_kwargs = dict(env_kwargs or {})
+    obs = _first_observations(env_kwargs, split, scenarios)
+
+    def evaluate(pairs):
+        if int(n_workers) <= 1 or len(pairs) < 2:
+            return _eval_pairs((env_kwargs, split, pairs))
+        n_chunks = max(int(n_workers) * 4, 1)
+        chunks = [pairs[i::n_chunks] for i in range(n_chunks)]
+        chunks = [c for c in chunks if c]
+        ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
+        from agents.evaluation import _worker_init
+
+        with cf.ProcessPoolExecutor(max_workers=int(n_workers), mp_context=ctx, initializer=_worker_init) as ex:
+            outs = list(ex.map(_eval_pairs, [(env_kwargs, split, c) for c in chunks]))
+        res = {}
+        for c, o in zip(chunks, outs, strict=True):
+            res.update(dict(zip(c, o, strict=True)))
+        return [res[p] for p in pairs]
+
+    return grid_search(
+        lambda p: threshold_policy_from_params(layout, limits_mm, methods, p),
+        obs,
+        evaluate,
+        grid,
+        scenarios_label=split,
+    )
+
+
+def save_result(result: GridResult, path) -> Path:
+    """Write the grid-search result as JSON."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(result.to_json(), indent=1))
+    return path
+
+
+def load_result(path) -> GridResult:
+    """Read a result written by :func:`save_result`."""
+    return GridResult.from_json(json.loads(Path(path).read_text()))

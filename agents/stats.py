@@ -1,0 +1,184 @@
+"""Statistics for the maintenance-policy benchmark (numpy / scipy only).
+
+Following Agarwal et al., *Deep RL at the Edge of the Statistical Precipice* (NeurIPS 2021), the
+benchmark reports the mean **and** the interquartile mean (IQM) of the per-episode returns, each with a
+percentile-bootstrap 95 % confidence interval. The IQM is the mean of the middle 50 % of the values
+(``scipy.stats.trim_mean(x, 0.25)``, the same definition as ``rliable``): robust to the few outlier
+passages where a wheel jumps, yet more efficient than the median.
+
+The episodes of one policy are the fixed test scenarios, one episode each, so the plain (one-stratum)
+bootstrap over episodes is the stratified bootstrap of ``rliable`` with one run per task. For two
+policies evaluated on the same scenarios (common random numbers) :func:`paired_difference_ci` resamples
+scenarios jointly, which is the right interval for "is A better than B".
+
+All randomness comes from an injected :class:`numpy.random.Generator` (or an integer seed turned into
+one); the same seed gives the same interval bit for bit.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import stats as _sps
+
+__all__ = [
+    "ConfidenceInterval",
+    "bootstrap_ci",
+    "interquartile_mean",
+    "iqm_ci",
+    "mean_ci",
+    "paired_difference_ci",
+]
+
+DEFAULT_RESAMPLES = 10_000
+
+
+@dataclass(frozen=True, kw_only=True)
+class ConfidenceInterval:
+    """A point estimate with a two-sided confidence interval.
+
+    Attributes
+    ----------
+    estimate : float
+        The statistic on the full sample [unit of the data].
+    low, high : float
+        Bounds of the interval [unit of the data].
+    confidence : float
+        Confidence level, e.g. 0.95 [-].
+    """
+
+    estimate: float
+    low: float
+    high: float
+    confidence: float
+
+    def overlaps(self, other: ConfidenceInterval) -> bool:
+        """True when the two intervals share at least one point."""
+        return not (self.high < other.low or other.high < self.low)
+
+    def format(self, fmt: str = ".3g") -> str:
+        """``"estimate [low, high]"`` with the given number format."""
+        return f"{self.estimate:{fmt}} [{self.low:{fmt}}, {self.high:{fmt}}]"
+
+
+def _as_sample(x, name: str = "x") -> np.ndarray:
+    arr = np.asarray(x, dtype=float)
+    if arr.ndim != 1:
+        raise ValueError(f"{name} must be one-dimensional, got shape {arr.shape}")
+    if arr.size == 0:
+        raise ValueError(f"{name} must not be empty")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} contains NaN or inf values: {arr[~np.isfinite(arr)][:5]}")
+    return arr
+
+
+def _rng(rng) -> np.random.Generator:
+    if isinstance(rng, np.random.Generator):
+        return rng
+    if rng is None:
+        raise TypeError("rng must be a numpy.random.Generator or an int seed, got None")
+    if isinstance(rng, (int, np.integer)) and not isinstance(rng, bool):
+        return np.random.default_rng(int(rng))
+    raise TypeError(f"rng must be a numpy.random.Generator or an int seed, got {type(rng).__name__}")
+
+
+def interquartile_mean(x, axis: int = -1) -> np.ndarray | float:
+    """Interquartile mean: the mean after discarding the lowest and highest 25 % of values.
+
+    ``int(0.25 n)`` values are cut at each end (``scipy.stats.trim_mean(x, 0.25)``); for ``n < 4`` this
+    is the plain mean.
+
+    Parameters
+    ----------
+    x : array_like
+        Values [any unit].
+    axis : int
+        Axis along which to compute.
+
+    Returns
+    -------
+    float or numpy.ndarray
+        The IQM [unit of ``x``].
+    """
+    return _sps.trim_mean(np.asarray(x, dtype=float), 0.25, axis=axis)
+
+
+def bootstrap_ci(
+    x,
+    statistic: Callable[[np.ndarray], np.ndarray],
+    *,
+    rng,
+    confidence: float = 0.95,
+    n_resamples: int = DEFAULT_RESAMPLES,
+    batch: int = 2000,
+) -> ConfidenceInterval:
+    """Percentile-bootstrap confidence interval of ``statistic`` over a one-dimensional sample.
+
+    Parameters
+    ----------
+    x : array_like, shape (n,)
+        Sample (e.g. per-episode returns).
+    statistic : callable
+        ``statistic(samples, axis=-1)`` reducing the last axis of an ``(m, n)`` array to ``(m,)``
+        (``numpy.mean``, :func:`interquartile_mean`, ...).
+    rng : numpy.random.Generator or int
+        Source of the resampling indices.
+    confidence : float
+        Two-sided confidence level in (0, 1).
+    n_resamples : int
+        Number of bootstrap resamples (>= 100).
+    batch : int
+        Resamples drawn per vectorised batch (memory bound only; the result does not depend on it).
+
+    Returns
+    -------
+    ConfidenceInterval
+    """
+    arr = _as_sample(x)
+    if not 0.0 < confidence < 1.0:
+        raise ValueError(f"confidence must be in (0, 1), got {confidence}")
+    if int(n_resamples) < 100:
+        raise ValueError(f"n_resamples must be >= 100, got {n_resamples}")
+    gen = _rng(rng)
+    n = arr.size
+    idx = gen.integers(0, n, size=(int(n_resamples), n))  # (n_resamples, n)
+    boot = np.empty(int(n_resamples))
+    for start in range(0, int(n_resamples), int(batch)):
+        stop = min(start + int(batch), int(n_resamples))
+        boot[start:stop] = statistic(arr[idx[start:stop]], axis=-1)
+    alpha = 1.0 - confidence
+    low, high = np.quantile(boot, [alpha / 2.0, 1.0 - alpha / 2.0])
+    return ConfidenceInterval(
+        estimate=float(statistic(arr[None, :], axis=-1)[0]),
+        low=float(low),
+        high=float(high),
+        confidence=float(confidence),
+    )
+
+
+def mean_ci(x, *, rng, confidence: float = 0.95, n_resamples: int = DEFAULT_RESAMPLES) -> ConfidenceInterval:
+    """Mean with its percentile-bootstrap confidence interval (see :func:`bootstrap_ci`)."""
+    return bootstrap_ci(x, np.mean, rng=rng, confidence=confidence, n_resamples=n_resamples)
+
+
+def iqm_ci(x, *, rng, confidence: float = 0.95, n_resamples: int = DEFAULT_RESAMPLES) -> ConfidenceInterval:
+    """Interquartile mean with its percentile-bootstrap confidence interval."""
+    return bootstrap_ci(x, interquartile_mean, rng=rng, confidence=confidence, n_resamples=n_resamples)
+
+
+def paired_difference_ci(
+    a, b, *, rng, confidence: float = 0.95, n_resamples: int = DEFAULT_RESAMPLES
+) -> ConfidenceInterval:
+    """Mean of ``a - b`` over paired episodes (same scenarios), with a bootstrap CI.
+
+    Parameters
+    ----------
+    a, b : array_like, shape (n,)
+        Per-scenario values of two policies on the same scenarios, in the same order.
+    """
+    a_arr, b_arr = _as_sample(a, "a"), _as_sample(b, "b")
+    if a_arr.shape != b_arr.shape:
+        raise ValueError(f"a and b must have the same shape, got {a_arr.shape} and {b_arr.shape}")
+    return mean_ci(a_arr - b_arr, rng=rng, confidence=confidence, n_resamples=n_resamples)
