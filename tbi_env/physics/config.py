@@ -1,0 +1,563 @@
+"""Model configuration of the train-rail-bridge interaction (TRBI) solver.
+
+Every parameter of the model is a field of a frozen, keyword-only dataclass; the top-level object
+is :class:`ModelConfig`. All values are SI (m, kg, s, N). Validation happens in ``__post_init__``
+and raises ``ValueError`` naming the field, the value and the valid range.
+
+Build a custom model from a preset with :func:`dataclasses.replace`::
+
+    import dataclasses
+    from tbi_env.physics.config import ModelConfig, BridgeConfig, SpanConfig
+    m = ModelConfig.preset("paper")
+    one_span = dataclasses.replace(m, bridge=BridgeConfig(spans=(SpanConfig(length=25.0),)))
+
+or from TOML (``ModelConfig.from_toml(path)``): a TOML file is a *partial* model merged onto the
+``paper`` defaults (or onto the preset named by a top-level ``base = "small"`` key). The TOML schema
+mirrors the dataclasses: tables ``[train]``, ``[train.vehicle]``, ``[rail]``, ``[rail_bed]``,
+``[bridge]`` with ``[[bridge.spans]]``, ``[line]``, ``[contact]``, ``[solver]``; ``[meta]`` is
+free-form documentation (sources) and is ignored by the physics.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+PRESET_DIR = Path(__file__).resolve().parents[1] / "presets"
+
+GRAVITY = 9.81  # [m/s²] default gravitational acceleration
+
+# --------------------------------------------------------------------------------------------------
+# validation helpers
+
+
+def _fail(owner: str, name: str, value: Any, valid: str) -> None:
+    raise ValueError(f"{owner}.{name} = {value!r} is invalid; valid range: {valid}")
+
+
+def _num(owner: str, name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ValueError(f"{owner}.{name} = {value!r} is invalid; expected a real number")
+    v = float(value)
+    if not math.isfinite(v):
+        _fail(owner, name, value, "a finite number")
+    return v
+
+
+def _pos(owner: str, name: str, value: Any, upper: float = math.inf) -> None:
+    v = _num(owner, name, value)
+    if not (0.0 < v <= upper):
+        _fail(owner, name, value, f"(0, {upper:g}]")
+
+
+def _nonneg(owner: str, name: str, value: Any, upper: float = math.inf) -> None:
+    v = _num(owner, name, value)
+    if not (0.0 <= v <= upper):
+        _fail(owner, name, value, f"[0, {upper:g}]")
+
+
+def _auto_or_nonneg(owner: str, name: str, value: Any) -> None:
+    if value == "auto":
+        return
+    _nonneg(owner, name, value)
+
+
+# --------------------------------------------------------------------------------------------------
+# vehicles
+
+
+@dataclass(frozen=True, kw_only=True)
+class TenDofVehicle:
+    """Two-axle-bogie rail car in the vertical plane, 10 DOF.
+
+    DOFs (upward / nose-up positive): car body bounce and pitch, front and rear bogie bounce and
+    pitch, four wheelsets. Suspension values are per wheelset (primary) and per bogie (secondary),
+    both sides of the car together. Default: Yang's SKS (Shinkansen) car, physics.md §1.1.
+    """
+
+    kind: str = "ten_dof"
+    name: str = "sks"
+    length: float = 25.0  # [m] car length = distance between the fronts of successive cars
+    body_mass: float = 41_750.0  # [kg]
+    body_pitch_inertia: float = 2.08e6  # [kg·m²]
+    bogie_mass: float = 3_040.0  # [kg] each bogie
+    bogie_pitch_inertia: float = 3_930.0  # [kg·m²] each bogie
+    wheelset_mass: float = 1_780.0  # [kg] each wheelset
+    primary_stiffness: float = 1.18e6  # [N/m] per wheelset
+    primary_damping: float = 39.2e3  # [N·s/m] per wheelset
+    secondary_stiffness: float = 0.53e6  # [N/m] per bogie
+    secondary_damping: float = 90.2e3  # [N·s/m] per bogie
+    bogie_half_spacing: float = 8.75  # [m] L_c, car-body centre to bogie centre
+    wheelbase_half: float = 1.25  # [m] L_t, bogie centre to wheelset
+
+    def __post_init__(self) -> None:
+        o = "vehicle"
+        if self.kind != "ten_dof":
+            _fail(o, "kind", self.kind, "'ten_dof' for TenDofVehicle")
+        for f in ("length", "body_mass", "body_pitch_inertia", "bogie_mass", "bogie_pitch_inertia",
+                  "wheelset_mass", "primary_stiffness", "secondary_stiffness", "bogie_half_spacing",
+                  "wheelbase_half"):
+            _pos(o, f, getattr(self, f))
+        for f in ("primary_damping", "secondary_damping"):
+            _nonneg(o, f, getattr(self, f))
+        if self.wheelbase_half >= self.bogie_half_spacing:
+            _fail(o, "wheelbase_half", self.wheelbase_half, f"(0, bogie_half_spacing={self.bogie_half_spacing})")
+        if self.bogie_half_spacing + self.wheelbase_half > self.length / 2:
+            _fail(o, "bogie_half_spacing", self.bogie_half_spacing,
+                  f"bogie_half_spacing + wheelbase_half <= length/2 = {self.length / 2}")
+
+    @property
+    def n_dof(self) -> int:
+        return 10
+
+    @property
+    def n_wheelsets(self) -> int:
+        return 4
+
+    @property
+    def mass(self) -> float:
+        """Total mass of the car [kg]."""
+        return self.body_mass + 2 * self.bogie_mass + 4 * self.wheelset_mass
+
+
+@dataclass(frozen=True, kw_only=True)
+class SprungMassVehicle:
+    """Validation vehicle: a sprung mass on a spring-dashpot over an (optional) unsprung wheel mass.
+
+    With ``wheel_mass = 0`` and a stiff contact this is the classical moving sprung mass of
+    Biggs / Yang & Yau (physics.md §6.2). DOFs: sprung-mass bounce, wheel bounce.
+    """
+
+    kind: str = "sprung_mass"
+    name: str = "sprung-mass"
+    length: float = 25.0  # [m] spacing between successive vehicles
+    mass: float = 5_750.0  # [kg] sprung mass
+    stiffness: float = 1.595e6  # [N/m]
+    damping: float = 0.0  # [N·s/m]
+    wheel_mass: float = 0.0  # [kg] unsprung mass (0 allowed)
+
+    def __post_init__(self) -> None:
+        o = "vehicle"
+        if self.kind != "sprung_mass":
+            _fail(o, "kind", self.kind, "'sprung_mass' for SprungMassVehicle")
+        for f in ("length", "mass", "stiffness"):
+            _pos(o, f, getattr(self, f))
+        for f in ("damping", "wheel_mass"):
+            _nonneg(o, f, getattr(self, f))
+
+    @property
+    def n_dof(self) -> int:
+        return 2
+
+    @property
+    def n_wheelsets(self) -> int:
+        return 1
+
+
+@dataclass(frozen=True, kw_only=True)
+class MovingForceVehicle:
+    """Validation vehicle: a constant downward force moving along the rail (no DOF, no contact)."""
+
+    kind: str = "moving_force"
+    name: str = "moving-force"
+    length: float = 25.0  # [m] spacing between successive forces
+    force: float = 134_764.875  # [N] downward (positive = pressing on the rail)
+
+    def __post_init__(self) -> None:
+        o = "vehicle"
+        if self.kind != "moving_force":
+            _fail(o, "kind", self.kind, "'moving_force' for MovingForceVehicle")
+        _pos(o, "length", self.length)
+        _num(o, "force", self.force)
+
+    @property
+    def n_dof(self) -> int:
+        return 0
+
+    @property
+    def n_wheelsets(self) -> int:
+        return 1
+
+
+Vehicle = TenDofVehicle | SprungMassVehicle | MovingForceVehicle
+VEHICLE_KINDS = {"ten_dof": TenDofVehicle, "sprung_mass": SprungMassVehicle, "moving_force": MovingForceVehicle}
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrainConfig:
+    """A train of ``n_vehicles`` identical vehicles, coupled only through the rail."""
+
+    vehicle: Vehicle = field(default_factory=TenDofVehicle)
+    n_vehicles: int = 5
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.vehicle, TenDofVehicle | SprungMassVehicle | MovingForceVehicle):
+            raise ValueError(f"train.vehicle = {self.vehicle!r} is invalid; expected a vehicle dataclass")
+        if isinstance(self.n_vehicles, bool) or not isinstance(self.n_vehicles, int) or not 1 <= self.n_vehicles <= 100:
+            _fail("train", "n_vehicles", self.n_vehicles, "integer in [1, 100]")
+
+    @property
+    def n_wheelsets(self) -> int:
+        return self.n_vehicles * self.vehicle.n_wheelsets
+
+
+# --------------------------------------------------------------------------------------------------
+# track and bridge
+
+
+@dataclass(frozen=True, kw_only=True)
+class RailConfig:
+    """Rail: Euler-Bernoulli upper beam, the two rails lumped (default 2 × CHN60, physics.md §2.1)."""
+
+    bending_stiffness: float = 2 * 6.63e6  # [N·m²] EI of both rails
+    mass_per_length: float = 2 * 60.64  # [kg/m] both rails
+    damping_ratio: float = 0.001  # [-] stiffness-proportional, at damping_frequency_hz
+    damping_frequency_hz: float = 100.0  # [Hz] reference frequency of the rail damping ratio
+
+    def __post_init__(self) -> None:
+        _pos("rail", "bending_stiffness", self.bending_stiffness)
+        _pos("rail", "mass_per_length", self.mass_per_length)
+        _nonneg("rail", "damping_ratio", self.damping_ratio, 1.0)
+        _pos("rail", "damping_frequency_hz", self.damping_frequency_hz)
+
+
+@dataclass(frozen=True, kw_only=True)
+class RailBedConfig:
+    """Continuous spring and dashpot per metre under the rail (paper Eqs. 7-10, physics.md §2.2)."""
+
+    bridge_stiffness: float = 1.47e8  # [N/m²] rail to bridge deck
+    bridge_damping: float = 1.1e5  # [N·s/m²]
+    embankment_stiffness: float = 9.4e7  # [N/m²] rail to rigid ground
+    embankment_damping: float = 0.9e5  # [N·s/m²]
+
+    def __post_init__(self) -> None:
+        for f in ("bridge_stiffness", "embankment_stiffness"):
+            _pos("rail_bed", f, getattr(self, f))
+        for f in ("bridge_damping", "embankment_damping"):
+            _nonneg("rail_bed", f, getattr(self, f))
+
+
+@dataclass(frozen=True, kw_only=True)
+class SpanConfig:
+    """One simply supported Euler-Bernoulli span (default physics.md §2.3: f1 = 4.61 Hz)."""
+
+    length: float = 40.0  # [m]
+    mass_per_length: float = 36_000.0  # [kg/m]
+    bending_stiffness: float = 7.94e11  # [N·m²]
+    damping_ratio: float = 0.02  # [-] Rayleigh damping, equal at the two frequencies of BridgeConfig
+
+    def __post_init__(self) -> None:
+        _pos("span", "length", self.length, 1000.0)
+        _pos("span", "mass_per_length", self.mass_per_length)
+        _pos("span", "bending_stiffness", self.bending_stiffness)
+        _nonneg("span", "damping_ratio", self.damping_ratio, 1.0)
+
+    def frequency_hz(self, n: int = 1) -> float:
+        """Closed-form n-th natural frequency (n²π/2L²)·√(EI/m) [Hz]."""
+        return n * n * math.pi / (2 * self.length**2) * math.sqrt(self.bending_stiffness / self.mass_per_length)
+
+
+@dataclass(frozen=True, kw_only=True)
+class BridgeConfig:
+    """A sequence of simply supported spans starting at x = 0.
+
+    Damping of each span is Rayleigh (C = αM + βK of the span's own matrices) with the span's
+    damping ratio at the two mode numbers ``rayleigh_modes`` of that span (default 1 and 3, the
+    first two modes that move the mid-span).
+    """
+
+    spans: tuple[SpanConfig, ...] = field(default_factory=lambda: tuple(SpanConfig() for _ in range(6)))
+    rayleigh_modes: tuple[int, int] = (1, 3)
+
+    def __post_init__(self) -> None:
+        if isinstance(self.spans, list):
+            object.__setattr__(self, "spans", tuple(self.spans))
+        if isinstance(self.rayleigh_modes, list):
+            object.__setattr__(self, "rayleigh_modes", tuple(self.rayleigh_modes))
+        if not isinstance(self.spans, tuple) or not 1 <= len(self.spans) <= 50:
+            _fail("bridge", "spans", self.spans, "1 to 50 SpanConfig")
+        for s in self.spans:
+            if not isinstance(s, SpanConfig):
+                _fail("bridge", "spans", s, "SpanConfig entries")
+        rm = self.rayleigh_modes
+        if (len(rm) != 2 or any(isinstance(n, bool) or not isinstance(n, int) or n < 1 for n in rm)
+                or rm[0] == rm[1]):
+            _fail("bridge", "rayleigh_modes", rm, "two different positive integers")
+
+    @property
+    def length(self) -> float:
+        """Total bridge length [m]."""
+        return float(sum(s.length for s in self.spans))
+
+    @property
+    def span_starts(self) -> tuple[float, ...]:
+        """x of the first support of each span [m]."""
+        out, x = [], 0.0
+        for s in self.spans:
+            out.append(x)
+            x += s.length
+        return tuple(out)
+
+    @property
+    def n_spans(self) -> int:
+        return len(self.spans)
+
+
+@dataclass(frozen=True, kw_only=True)
+class LineConfig:
+    """The modelled line: embankments and where the passage starts and ends.
+
+    At t = 0 the front wheelset stands ``start_distance`` before the bridge (x = -start_distance);
+    the passage ends when the rear wheelset is ``end_distance`` past the bridge end, plus
+    ``extra_time``. With ``embankment_before/after = "auto"`` the modelled rail is long enough that
+    every wheelset is on modelled rail from start to end, with ``rail_end_margin`` of rail beyond the
+    outermost wheelsets; wheels beyond the modelled rail run on a rigid foundation.
+    """
+
+    embankment_before: float | str = "auto"  # [m] or "auto"
+    embankment_after: float | str = "auto"  # [m] or "auto"
+    rail_end_margin: float = 20.0  # [m]
+    start_distance: float = 5.0  # [m]
+    end_distance: float = 5.0  # [m]
+    extra_time: float = 0.0  # [s] free vibration after the passage
+
+    def __post_init__(self) -> None:
+        _auto_or_nonneg("line", "embankment_before", self.embankment_before)
+        _auto_or_nonneg("line", "embankment_after", self.embankment_after)
+        _nonneg("line", "rail_end_margin", self.rail_end_margin)
+        _nonneg("line", "start_distance", self.start_distance)
+        _num("line", "end_distance", self.end_distance)
+        _nonneg("line", "extra_time", self.extra_time, 100.0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ContactConfig:
+    """Wheel-rail contact: linearised Hertz spring per wheelset (paper Eqs. 5-6, 11)."""
+
+    hertz_stiffness: float = 2 * 1.4e9  # [N/m] per wheelset
+
+    def __post_init__(self) -> None:
+        _pos("contact", "hertz_stiffness", self.hertz_stiffness)
+
+
+@dataclass(frozen=True, kw_only=True)
+class SolverConfig:
+    """Mesh and time-integration settings.
+
+    ``dt="auto"`` uses ``min(dt_max, λ_min / (steps_per_wavelength · v))`` and never less than
+    ``dt_min``; every run whose v·dt exceeds λ_min / steps_per_wavelength warns once
+    (:class:`~tbi_env.physics.errors.UnderResolvedWarning`).
+    """
+
+    element_length: float = 0.5  # [m] target rail/bridge element length
+    dt_max: float = 1e-3  # [s] cap of dt="auto" (the paper's step)
+    dt_min: float = 1e-5  # [s] floor of dt="auto"
+    steps_per_wavelength: float = 10.0  # [-] time steps per shortest wavelength (auto dt and warning)
+    gravity: float = GRAVITY  # [m/s²]
+    record_every: int = 1  # [-] record every k-th step in the histories
+
+    def __post_init__(self) -> None:
+        _pos("solver", "element_length", self.element_length, 10.0)
+        if self.element_length < 0.01:
+            _fail("solver", "element_length", self.element_length, "[0.01, 10]")
+        _pos("solver", "dt_max", self.dt_max, 0.01)
+        _pos("solver", "dt_min", self.dt_min, self.dt_max)
+        _pos("solver", "steps_per_wavelength", self.steps_per_wavelength, 1e4)
+        _pos("solver", "gravity", self.gravity, 100.0)
+        if isinstance(self.record_every, bool) or not isinstance(self.record_every, int) or self.record_every < 1:
+            _fail("solver", "record_every", self.record_every, "integer >= 1")
+
+
+# --------------------------------------------------------------------------------------------------
+# top level
+
+
+@dataclass(frozen=True, kw_only=True)
+class ModelConfig:
+    """The whole TRBI model (train, rail, rail bed, bridge, line, contact, solver settings)."""
+
+    name: str = "paper"
+    train: TrainConfig = field(default_factory=TrainConfig)
+    rail: RailConfig = field(default_factory=RailConfig)
+    rail_bed: RailBedConfig = field(default_factory=RailBedConfig)
+    bridge: BridgeConfig = field(default_factory=BridgeConfig)
+    line: LineConfig = field(default_factory=LineConfig)
+    contact: ContactConfig = field(default_factory=ContactConfig)
+    solver: SolverConfig = field(default_factory=SolverConfig)
+
+    def __post_init__(self) -> None:
+        for name, cls in (("train", TrainConfig), ("rail", RailConfig), ("rail_bed", RailBedConfig),
+                          ("bridge", BridgeConfig), ("line", LineConfig), ("contact", ContactConfig),
+                          ("solver", SolverConfig)):
+            if not isinstance(getattr(self, name), cls):
+                raise ValueError(f"model.{name} = {getattr(self, name)!r} is invalid; expected {cls.__name__}")
+
+    # ---- derived geometry ----
+    @property
+    def wheel_offsets(self) -> tuple[float, ...]:
+        """Wheelset positions relative to the front wheelset (0, negative behind) [m], train order."""
+        return tuple(_train_wheel_offsets(self.train))
+
+    @property
+    def train_wheel_span(self) -> float:
+        """Distance from the front to the rear wheelset [m]."""
+        return -min(self.wheel_offsets)
+
+    @property
+    def embankment_lengths(self) -> tuple[float, float]:
+        """Resolved embankment lengths before and after the bridge [m]."""
+        ln = self.line
+        span = self.train_wheel_span
+        before = (ln.start_distance + span + ln.rail_end_margin if ln.embankment_before == "auto"
+                  else float(ln.embankment_before))
+        after = (max(ln.end_distance + span, 0.0) + ln.rail_end_margin if ln.embankment_after == "auto"
+                 else float(ln.embankment_after))
+        return before, after
+
+    # ---- (de)serialisation ----
+    def to_dict(self) -> dict[str, Any]:
+        return _to_dict(self)
+
+    def to_toml(self) -> str:
+        import tomli_w
+
+        return tomli_w.dumps(self.to_dict())
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], base: ModelConfig | str | None = None) -> ModelConfig:
+        """Merge a (partial) nested dict onto ``base`` (default: ``data["base"]`` or "paper")."""
+        data = dict(data)
+        data.pop("meta", None)
+        base_name = data.pop("base", None)
+        if base is None:
+            base = base_name or "paper"
+        if isinstance(base, str):
+            base = ModelConfig.preset(base)
+        merged = _merge(base.to_dict(), data, "model")
+        return _build_model(merged)
+
+    @classmethod
+    def from_toml(cls, path: str | Path, base: ModelConfig | str | None = None) -> ModelConfig:
+        """Read a (partial) TOML model file and merge it onto ``base`` (see module docstring)."""
+        path = Path(path)
+        with path.open("rb") as fh:
+            data = tomllib.load(fh)
+        return cls.from_dict(data, base=base)
+
+    @classmethod
+    def preset(cls, name: str) -> ModelConfig:
+        """The model preset ``tbi_env/presets/<name>.toml`` (``paper`` is the dataclass defaults)."""
+        if name == "paper":
+            p = PRESET_DIR / "paper.toml"
+            if not p.exists():
+                return ModelConfig()
+        p = PRESET_DIR / f"{name}.toml"
+        if not p.exists():
+            avail = sorted(q.stem for q in PRESET_DIR.glob("*.toml") if not q.stem.startswith("vehicle-"))
+            raise ValueError(f"model = {name!r} is not a preset; valid: {avail} or a path to a .toml file")
+        with p.open("rb") as fh:
+            data = tomllib.load(fh)
+        data.pop("meta", None)
+        b = data.pop("base", None)
+        base = ModelConfig() if (b is None or name == "paper") else ModelConfig.preset(b)
+        return _build_model(_merge(base.to_dict(), data, "model"))
+
+
+def vehicle_preset(name: str) -> Vehicle:
+    """Vehicle preset ``tbi_env/presets/vehicle-<name>.toml`` (sks, ice3, sprung-mass, moving-force)."""
+    p = PRESET_DIR / f"vehicle-{name}.toml"
+    if not p.exists():
+        avail = sorted(q.stem.removeprefix("vehicle-") for q in PRESET_DIR.glob("vehicle-*.toml"))
+        raise ValueError(f"vehicle = {name!r} is not a vehicle preset; valid: {avail}")
+    with p.open("rb") as fh:
+        data = tomllib.load(fh)
+    data.pop("meta", None)
+    return _build_vehicle(data.get("vehicle", data))
+
+
+# --------------------------------------------------------------------------------------------------
+# helpers
+
+
+def _train_wheel_offsets(train: TrainConfig) -> list[float]:
+    v = train.vehicle
+    if isinstance(v, TenDofVehicle):
+        a = v.length / 2
+        local = [-(a - v.bogie_half_spacing - v.wheelbase_half), -(a - v.bogie_half_spacing + v.wheelbase_half),
+                 -(a + v.bogie_half_spacing - v.wheelbase_half), -(a + v.bogie_half_spacing + v.wheelbase_half)]
+    else:
+        local = [0.0]
+    out = []
+    for i in range(train.n_vehicles):
+        out.extend(-i * v.length + s for s in local)
+    first = out[0]
+    return [s - first for s in out]
+
+
+def _to_dict(obj: Any) -> Any:
+    if dataclasses.is_dataclass(obj):
+        return {f.name: _to_dict(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, tuple | list):
+        return [_to_dict(x) for x in obj]
+    return obj
+
+
+def _merge(base: dict[str, Any], over: dict[str, Any], where: str) -> dict[str, Any]:
+    out = dict(base)
+    for k, v in over.items():
+        if k not in base:
+            raise ValueError(f"{where}.{k} is not a model parameter; valid keys: {sorted(base)}")
+        if isinstance(v, dict) and isinstance(base[k], dict):
+            if where == "model.train" and k == "vehicle" and v.get("kind", base[k]["kind"]) != base[k]["kind"]:
+                out[k] = v  # a different vehicle kind replaces the table
+            else:
+                out[k] = _merge(base[k], v, f"{where}.{k}")
+        else:
+            out[k] = v
+    return out
+
+
+def _build_vehicle(d: dict[str, Any] | str) -> Vehicle:
+    if isinstance(d, str):
+        return vehicle_preset(d)
+    d = dict(d)
+    kind = d.get("kind", "ten_dof")
+    if kind not in VEHICLE_KINDS:
+        raise ValueError(f"vehicle.kind = {kind!r} is invalid; valid: {sorted(VEHICLE_KINDS)}")
+    cls = VEHICLE_KINDS[kind]
+    names = {f.name for f in dataclasses.fields(cls)}
+    bad = set(d) - names
+    if bad:
+        raise ValueError(f"vehicle keys {sorted(bad)} are not parameters of {kind!r}; valid: {sorted(names)}")
+    return cls(**d)
+
+
+def _simple(cls: type, d: dict[str, Any], where: str) -> Any:
+    names = {f.name for f in dataclasses.fields(cls)}
+    bad = set(d) - names
+    if bad:
+        raise ValueError(f"{where} keys {sorted(bad)} are not parameters; valid: {sorted(names)}")
+    return cls(**d)
+
+
+def _build_model(d: dict[str, Any]) -> ModelConfig:
+    t = dict(d["train"])
+    t["vehicle"] = _build_vehicle(t["vehicle"])
+    b = dict(d["bridge"])
+    b["spans"] = tuple(_simple(SpanConfig, s, "bridge.spans[]") for s in b["spans"])
+    if "rayleigh_modes" in b:
+        b["rayleigh_modes"] = tuple(b["rayleigh_modes"])
+    return ModelConfig(
+        name=d.get("name", "custom"),
+        train=_simple(TrainConfig, t, "train"),
+        rail=_simple(RailConfig, d["rail"], "rail"),
+        rail_bed=_simple(RailBedConfig, d["rail_bed"], "rail_bed"),
+        bridge=_simple(BridgeConfig, b, "bridge"),
+        line=_simple(LineConfig, d["line"], "line"),
+        contact=_simple(ContactConfig, d["contact"], "contact"),
+        solver=_simple(SolverConfig, d["solver"], "solver"),
+    )
