@@ -126,45 +126,25 @@ class ObservationLayout:
     def from_env(cls, env) -> ObservationLayout:
         """Read the layout from a ``TrackMaintenance`` env (wrapped or not).
 
-        Uses ``env.unwrapped.bands``, ``observation_names`` and ``decode_observation`` (the physical value
-        of each named entry): the scale of each entry is found by decoding unit vectors, so no scaling
+        Uses ``env.unwrapped.bands``, ``observation_names``, ``observation_scale`` (physical value =
+        obs * scale), ``band_rms_observation_names`` and ``speed_observation_name``, so no scaling
         constant is duplicated here.
         """
         u = env.unwrapped
         names = list(u.observation_names)
-        bands = tuple((float(lo), float(hi)) for lo, hi in u.bands)
-        n_obs = len(names)
-        zero = np.zeros(n_obs, dtype=np.float32)
-        base = u.decode_observation(zero)
-
-        def affine(name: str) -> tuple[float, float]:
-            i = names.index(name)
-            e = zero.copy()
-            e[i] = 1.0
-            return float(u.decode_observation(e)[name] - base[name]), float(base[name])
-
-        rms_names = list(u.band_rms_observation_names)
-        rms_idx, rms_scale, rms_off = [], [], []
-        for nm in rms_names:
-            s, o = affine(nm)
-            rms_idx.append(names.index(nm))
-            rms_scale.append(s)
-            rms_off.append(o)
+        scale = np.asarray(u.observation_scale, dtype=float)
+        if scale.shape != (len(names),):
+            raise ValueError(f"env observation_scale has shape {scale.shape}, expected ({len(names)},)")
+        rms_idx = [names.index(nm) for nm in u.band_rms_observation_names]
         speed_name = getattr(u, "speed_observation_name", None)
-        if speed_name is not None and speed_name in names:
-            ss, so = affine(speed_name)
-            sidx = names.index(speed_name)
-        else:
-            ss, so, sidx = 1.0, 0.0, None
+        sidx = names.index(speed_name) if speed_name in names else None
         return cls(
-            bands=bands,
-            n_obs=n_obs,
+            bands=tuple((float(lo), float(hi)) for lo, hi in u.bands),
+            n_obs=len(names),
             rms_index=tuple(rms_idx),
-            rms_scale_mm=tuple(rms_scale),
-            rms_offset_mm=tuple(rms_off),
+            rms_scale_mm=tuple(float(scale[i]) for i in rms_idx),
             speed_index=sidx,
-            speed_scale_kmh=ss,
-            speed_offset_kmh=so,
+            speed_scale_kmh=1.0 if sidx is None else float(scale[sidx]),
         )
 
 
@@ -482,3 +462,41 @@ def make_baseline(name: str, layout: ObservationLayout, **kw) -> Policy:
     if name == "threshold":
         return default_threshold_policy(layout, **kw)
     raise ValueError(f"unknown baseline {name!r}; choose one of {BASELINE_NAMES}")
+
+
+def env_policy_defaults(env) -> dict[str, Any]:
+    """What the default threshold policy needs from an env: layout, nominal band RMS, residual model.
+
+    Returns a dict with ``layout`` (:class:`ObservationLayout`), ``nominal_rms_mm`` (the band-RMS
+    observation scale, i.e. the nominal spectrum's RMS per band [mm]), ``methods`` (per band, from the
+    env's residual-factor model), and ``limits_mm`` (:func:`default_limits_mm`).
+    """
+    layout = ObservationLayout.from_env(env)
+    u = env.unwrapped
+    residual = getattr(u, "residual_factor", None)
+    methods = choose_methods(layout.bands, residual)
+    nominal = np.asarray(layout.rms_scale_mm, dtype=float)
+    return {
+        "layout": layout,
+        "nominal_rms_mm": nominal,
+        "methods": methods,
+        "limits_mm": default_limits_mm(layout.bands, nominal),
+    }
+
+
+def baselines_from_env(env, names=BASELINE_NAMES, *, random_seed: int = 0) -> dict[str, Policy]:
+    """The named baselines configured from an env (methods from its residual model, EN-based limits)."""
+    d = env_policy_defaults(env)
+    out: dict[str, Policy] = {}
+    for name in names:
+        if name == "do-nothing":
+            out[name] = DoNothingPolicy(d["layout"])
+        elif name == "treat-everything":
+            out[name] = TreatEverythingPolicy(d["layout"], methods=d["methods"])
+        elif name == "random":
+            out[name] = RandomPolicy(d["layout"], seed=random_seed)
+        elif name == "threshold":
+            out[name] = ThresholdPolicy(d["layout"], d["limits_mm"], d["methods"], name="threshold")
+        else:
+            raise ValueError(f"unknown baseline {name!r}; choose from {BASELINE_NAMES}")
+    return out

@@ -1,0 +1,461 @@
+"""The oracle: sees the true irregularity and picks the best action of the scenario by exhaustive search.
+
+For ``n`` bands there are ``3**n`` actions (6 561 for the default 8 bands); a full solve of each would be
+hours per scenario. The oracle uses the **linearity of the contact-preserving system** instead:
+
+1. Linear solves (``simulate(..., contact_loss=False)``, same model, speed and time step as the env's
+   passage): the smooth track ``R(0)`` and every band component after every method, ``R(c_{b,m})`` for
+   ``b = 1..n`` and ``m`` in {leave, grind, tamp} — ``1 + 3 n`` solves (25 for 8 bands). The treated
+   profile of an action ``a`` is ``sum_b c_{b,a_b}``, so by linearity its response is
+   ``R(0) + sum_b [R(c_{b,a_b}) - R(0)]`` exactly (cubic-spline sampling of the irregularity at the
+   wheels, the Newmark step and the initial static equilibrium are all linear in ``r``).
+2. Superposition of the reward-relevant histories — central car body acceleration ``(n_t,)`` and the
+   contact forces while on the bridge — for **all** ``3**n`` actions at once (vectorised in two halves of
+   the bands: ``3**(n/2)`` blocks of ``3**(n/2)`` candidates), reduced to the summary values of
+   :func:`tbi_env.physics.results.summarize` (peak ``|a|`` of the central car body, peak unloading ratio,
+   contact lost), then the env's own ``reward_from_summary`` for each action.
+3. **Contact loss.** Superposition is exact only while every wheel keeps contact. If the linear solution
+   has ``F > 0`` everywhere on the bridge, it *is* the nonlinear solution; if it has ``F <= 0`` somewhere,
+   the nonlinear solution loses contact (otherwise it would equal the linear one). So the *contact lost*
+   flag of the superposition is exact; only the peaks of such candidates are not. For those the reward
+   has a proven upper bound — contact lost means ``F = 0`` somewhere, an unloading ratio of exactly 1, and the
+   comfort term is at most 0 (the reward decreases with the car body acceleration) — and the oracle runs
+   **full nonlinear solves** (``contact_loss=True``) of the contact-losing candidates whose bound beats the
+   best candidate so far, best bound first, until no remaining bound can win. The result is then *proven*
+   optimal over all ``3**n`` actions (``proven=True``); if the cap ``max_full_solves`` is hit it is the best
+   found (``proven=False``).
+4. **Verification.** The chosen action is re-solved with the full nonlinear solver, and the
+   superposition error (linear prediction vs full solve) of its reward is recorded. The benchmark then
+   runs the chosen action through the real ``env.step`` like every other policy.
+
+The per-scenario result is cached on disk (JSON per scenario) when ``cache_dir`` is given.
+
+Optimality is with respect to the single decision of the passage. With ``passages > 1`` the oracle is
+myopic (best action for the current passage, with the current true track).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "BandResponses",
+    "OraclePolicy",
+    "OracleResult",
+    "all_actions",
+    "band_responses",
+    "oracle_search",
+    "screen_actions",
+]
+
+
+def all_actions(n_bands: int) -> np.ndarray:
+    """Every action in {0, 1, 2}^n, shape ``(3**n, n)``, in lexicographic order (band 0 slowest)."""
+    if not isinstance(n_bands, (int, np.integer)) or n_bands < 1 or n_bands > 12:
+        raise ValueError(f"n_bands must be an int in [1, 12], got {n_bands!r}")
+    grids = np.meshgrid(*([np.arange(3)] * int(n_bands)), indexing="ij")
+    return np.stack([g.ravel() for g in grids], axis=1).astype(np.int64)
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class BandResponses:
+    """Reward-relevant linear responses of one scenario.
+
+    Attributes
+    ----------
+    base : np.ndarray
+        (q,) response to the smooth track R(0): ``[carbody (n_t,), contact force on bridge (n_on,)]``
+        [m/s², N].
+    delta : np.ndarray
+        (n_bands, 3, q) ``R(c_{b,m}) - R(0)`` for every band and method, same layout.
+    n_t : int
+        Number of time samples (the first ``n_t`` entries are the car body acceleration).
+    static_on : np.ndarray
+        (n_on,) static wheel load of each on-bridge contact-force entry [N].
+    n_linear_solves : int
+        Linear solves made.
+    histories : dict
+        Full linear histories needed by :func:`tbi_env.physics.results.summarize` for R(0) and every
+        (b, m) (keys ``(b, m)`` and ``"base"``), to summarise chosen actions exactly.
+    """
+
+    base: np.ndarray
+    delta: np.ndarray
+    n_t: int
+    static_on: np.ndarray
+    n_linear_solves: int
+    histories: dict = field(repr=False)
+
+    @property
+    def n_bands(self) -> int:
+        return int(self.delta.shape[0])
+
+
+_HIST_KEYS = (
+    "bridge_displacement",
+    "bridge_acceleration",
+    "rail_acceleration",
+    "rail_bridge_displacement",
+    "carbody_acceleration",
+    "contact_force",
+    "separation",
+)
+
+
+def _passage_kwargs(env) -> dict[str, Any]:
+    kw = dict(env.unwrapped.passage_kwargs())
+    kw.pop("contact_loss", None)
+    return kw
+
+
+def _profile_like(p, r):
+    return dataclasses.replace(p, r=np.asarray(r, dtype=float))
+
+
+def band_responses(env) -> BandResponses:
+    """Linear solves of the smooth track and of every band component after every method.
+
+    ``env`` must have been reset to the scenario (the oracle reads ``passage_kwargs()`` and
+    ``band_component(b, m)`` of the current state).
+    """
+    from tbi_env import simulate
+
+    u = env.unwrapped
+    kw = _passage_kwargs(env)
+    nb = int(u.n_bands)
+    comps = [[u.band_component(b, m) for m in range(3)] for b in range(nb)]
+    zero = _profile_like(comps[0][0], np.zeros_like(comps[0][0].r))
+    res0 = simulate(**kw, irregularity=zero, contact_loss=False)
+    cv = res0.carbody_acceleration.shape[1] // 2  # central vehicle, as summarize()
+    on = np.asarray(res0.on_bridge, dtype=bool)
+    static_on = np.broadcast_to(np.asarray(res0.static_wheel_loads, dtype=float)[None, :], on.shape)[on]
+
+    def vec(res):
+        return np.concatenate([np.asarray(res.carbody_acceleration[:, cv], dtype=float),
+                               np.asarray(res.contact_force, dtype=float)[on]])
+
+    def hist(res):
+        return {k: np.asarray(getattr(res, k), dtype=float) for k in _HIST_KEYS}
+
+    base = vec(res0)
+    hists: dict = {"base": hist(res0), "on_bridge": on, "static_wheel_loads": np.asarray(res0.static_wheel_loads),
+                   "central_vehicle": cv}
+    delta = np.empty((nb, 3, base.size))
+    n_solves = 1
+    for b in range(nb):
+        for m in range(3):
+            res = simulate(**kw, irregularity=comps[b][m], contact_loss=False)
+            n_solves += 1
+            if res.time.shape != res0.time.shape or not np.array_equal(res.on_bridge, res0.on_bridge):
+                raise RuntimeError("band responses do not share the time grid of the smooth solve (superposition impossible)")
+            delta[b, m] = vec(res) - base
+            h = hist(res)
+            hists[(b, m)] = {k: h[k] - hists["base"][k] for k in _HIST_KEYS}
+    return BandResponses(base=base, delta=delta, n_t=int(res0.time.size), static_on=static_on,
+                         n_linear_solves=n_solves, histories=hists)
+
+
+def screen_actions(br: BandResponses, actions: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """Superposed reward-relevant summary values for every action (vectorised).
+
+    Returns
+    -------
+    dict with ``actions`` (n_a, n_bands), ``carbody_acceleration_max`` (n_a,) [m/s²],
+    ``unloading_ratio_max`` (n_a,) [-], ``contact_force_min`` (n_a,) [N], ``contact_lost`` (n_a,) bool —
+    the values :func:`~tbi_env.physics.results.summarize` gives for the superposed linear response.
+    """
+    nb = br.n_bands
+    if actions is None:
+        actions = all_actions(nb)
+    actions = np.asarray(actions, dtype=np.int64)
+    nt = br.n_t
+    inv_p0 = 1.0 / br.static_on
+    n_a = actions.shape[0]
+    cb = np.empty(n_a)
+    ur = np.empty(n_a)
+    fmin = np.empty(n_a)
+    # group actions by their first half of bands: block sums are shared
+    h = nb // 2
+    key_a = actions[:, :h] @ (3 ** np.arange(h)[::-1]) if h else np.zeros(n_a, dtype=np.int64)
+    order = np.argsort(key_a, kind="stable")
+    starts = np.flatnonzero(np.r_[True, np.diff(key_a[order]) != 0])
+    ends = np.r_[starts[1:], n_a]
+    for s, e in zip(starts, ends, strict=True):
+        idx = order[s:e]
+        a0 = actions[idx[0], :h]
+        part_a = br.base + (br.delta[np.arange(h), a0].sum(axis=0) if h else 0.0)  # (q,)
+        tail = actions[idx, h:]  # (k, nb - h)
+        tot = part_a[None, :] + br.delta[np.arange(h, nb)[None, :], tail].sum(axis=1)  # (k, q)
+        cb[idx] = np.max(np.abs(tot[:, :nt]), axis=1)
+        F = tot[:, nt:]
+        if F.shape[1]:
+            fmin[idx] = F.min(axis=1)
+            ur[idx] = np.max(1.0 - F * inv_p0[None, :], axis=1)
+        else:
+            fmin[idx] = np.nan
+            ur[idx] = np.nan
+    return {
+        "actions": actions,
+        "carbody_acceleration_max": cb,
+        "unloading_ratio_max": ur,
+        "contact_force_min": fmin,
+        "contact_lost": fmin <= 0.0,
+    }
+
+
+def superposed_summary(br: BandResponses, action: Sequence[int]) -> dict[str, Any]:
+    """Full :func:`~tbi_env.physics.results.summarize` of the superposed linear response of one action."""
+    from tbi_env.physics.results import summarize
+
+    h = br.histories
+    tot = {k: h["base"][k] + sum(h[(b, int(m))][k] for b, m in enumerate(action)) for k in _HIST_KEYS}
+    return summarize(on_bridge=h["on_bridge"], static_wheel_loads=h["static_wheel_loads"],
+                     central_vehicle=h["central_vehicle"], **tot)
+
+
+@dataclass(frozen=True, kw_only=True)
+class OracleResult:
+    """Best action of one scenario (passage) and how it was found.
+
+    Attributes
+    ----------
+    action : tuple of int
+        The chosen action.
+    reward : float
+        Its reward from the full nonlinear solve (verification).
+    predicted_reward : float
+        Its reward predicted by superposition (exact when contact is kept).
+    superposition_error : float
+        ``|predicted_reward - reward|`` of the chosen action [-] (0 up to rounding when contact is kept).
+    proven : bool
+        True when the action is proven best over all ``3**n`` actions (see the module docstring).
+    n_candidates, n_linear_solves, n_full_solves : int
+        Actions screened, linear solves, full nonlinear solves (verification included).
+    n_contact_lost : int
+        Candidates whose superposed response loses contact.
+    wall_time_s : float
+    """
+
+    action: tuple
+    reward: float
+    predicted_reward: float
+    superposition_error: float
+    proven: bool
+    n_candidates: int
+    n_linear_solves: int
+    n_full_solves: int
+    n_contact_lost: int
+    wall_time_s: float
+    runner_up: dict | None = None
+
+    def to_json(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["action"] = [int(a) for a in self.action]
+        return d
+
+    @staticmethod
+    def from_json(d) -> OracleResult:
+        d = dict(d)
+        d["action"] = tuple(int(a) for a in d["action"])
+        return OracleResult(**d)
+
+
+def _full_solve_reward(env, comps_sum, action) -> tuple[float, dict]:
+    from tbi_env import simulate
+
+    u = env.unwrapped
+    kw = dict(u.passage_kwargs())
+    kw["contact_loss"] = True
+    res = simulate(**kw, irregularity=comps_sum)
+    summary = res.summary()
+    r, terms = u.reward_from_summary(summary, np.asarray(action, dtype=np.int64))
+    return float(r), summary
+
+
+def oracle_search(env, *, max_full_solves: int = 64, log=None) -> OracleResult:
+    """Best action for the env's current scenario/passage (see the module docstring).
+
+    Parameters
+    ----------
+    env : gymnasium.Env
+        A ``TrackMaintenance`` env that has been reset (its state is not changed).
+    max_full_solves : int
+        Cap on the full nonlinear solves of contact-losing candidates (>= 0).
+    """
+    if int(max_full_solves) < 0:
+        raise ValueError(f"max_full_solves must be >= 0, got {max_full_solves}")
+    t0 = time.perf_counter()
+    u = env.unwrapped
+    br = band_responses(env)
+    scr = screen_actions(br)
+    actions = scr["actions"]
+    n_a = actions.shape[0]
+    template = superposed_summary(br, np.zeros(br.n_bands, dtype=np.int64))
+
+    def reward_of(cb, ur, fmin, lost, a):
+        s = dict(template)
+        s.update(carbody_acceleration_max=float(cb), unloading_ratio_max=float(ur), contact_force_min=float(fmin),
+                 contact_lost=bool(lost))
+        return float(u.reward_from_summary(s, a)[0])
+
+    lost = scr["contact_lost"]
+    lin = np.array([reward_of(scr["carbody_acceleration_max"][i], scr["unloading_ratio_max"][i],
+                              scr["contact_force_min"][i], lost[i], actions[i]) for i in range(n_a)])
+    # proven upper bound for contact-losing candidates: unloading ratio exactly 1, no car body acceleration
+    ub = lin.copy()
+    for i in np.flatnonzero(lost):
+        ub[i] = reward_of(0.0, 1.0, 0.0, True, actions[i])
+
+    def profile_of(a):
+        ps = [u.band_component(b, int(m)) for b, m in enumerate(a)]
+        return _profile_like(ps[0], np.sum([p.r for p in ps], axis=0))
+
+    sel = select_best(lin, lost, ub, lambda i: _full_solve_reward(env, profile_of(actions[i]), actions[i])[0],
+                      max_full_solves=max_full_solves)
+    best_i, full_rewards, n_full, proven = sel["index"], sel["full_rewards"], sel["n_full_solves"], sel["proven"]
+    a_best = tuple(int(x) for x in actions[best_i])
+    if best_i in full_rewards:
+        r_full = full_rewards[best_i]
+    else:
+        r_full, _ = _full_solve_reward(env, profile_of(a_best), a_best)
+        n_full += 1
+    # runner-up by prediction, for the record
+    order = np.argsort(-np.where(lost, -np.inf, lin))
+    ru = next((int(j) for j in order if j != best_i), None)
+    runner = None if ru is None or not np.isfinite(lin[ru]) else {
+        "action": [int(x) for x in actions[ru]], "predicted_reward": float(lin[ru])}
+    return OracleResult(
+        action=a_best,
+        reward=float(r_full),
+        predicted_reward=float(lin[best_i]),
+        superposition_error=float(abs(lin[best_i] - r_full)),
+        proven=bool(proven),
+        n_candidates=int(n_a),
+        n_linear_solves=br.n_linear_solves,
+        n_full_solves=n_full,
+        n_contact_lost=int(lost.sum()),
+        wall_time_s=time.perf_counter() - t0,
+        runner_up=runner,
+    )
+
+
+def select_best(lin, lost, upper_bound, full_reward, *, max_full_solves: int = 64) -> dict[str, Any]:
+    """Pick the best candidate from exact linear rewards and bounded contact-losing ones.
+
+    Parameters
+    ----------
+    lin : (n_a,) array
+        Superposed (linear) reward of every candidate; exact where ``lost`` is False.
+    lost : (n_a,) bool array
+        Candidates whose superposed response loses contact (their true reward needs a full solve).
+    upper_bound : (n_a,) array
+        Proven upper bound of the true reward of the contact-losing candidates.
+    full_reward : callable
+        ``full_reward(i) -> float``, the true reward of candidate ``i`` (a full nonlinear solve).
+    max_full_solves : int
+        Cap on calls of ``full_reward``.
+
+    Returns
+    -------
+    dict with ``index`` (best candidate), ``reward`` (its true reward where known, else the linear one),
+    ``full_rewards`` ({i: reward} of the solved ones), ``n_full_solves`` and ``proven`` (no unsolved
+    candidate can beat it).
+    """
+    lin = np.asarray(lin, dtype=float)
+    lost = np.asarray(lost, dtype=bool)
+    ub = np.asarray(upper_bound, dtype=float)
+    best_i, best_r = -1, -math.inf
+    kept = np.flatnonzero(~lost)
+    if kept.size:
+        best_i = int(kept[np.argmax(lin[kept])])
+        best_r = float(lin[best_i])
+    full: dict[int, float] = {}
+    proven = True
+    cand = np.flatnonzero(lost & (ub > best_r))
+    cand = cand[np.lexsort((-lin[cand], -ub[cand]))]  # best bound first, then best linear prediction
+    for i in cand:
+        if ub[i] <= best_r:
+            break
+        if len(full) >= int(max_full_solves):
+            proven = False
+            break
+        r = float(full_reward(int(i)))
+        full[int(i)] = r
+        if r > best_r:
+            best_i, best_r = int(i), r
+    if best_i < 0:
+        raise RuntimeError("oracle: no candidate could be evaluated (raise max_full_solves)")
+    return {"index": best_i, "reward": best_r, "full_rewards": full, "n_full_solves": len(full), "proven": proven}
+
+
+class OraclePolicy:
+    """The oracle as a policy: ``observe_env(env)`` searches the current scenario, ``predict`` returns it.
+
+    Privileged: the evaluation loop calls ``observe_env`` before every ``predict`` (other policies do not
+    have it). Picklable (holds only its settings and a cache folder).
+
+    Parameters
+    ----------
+    cache_dir : str or Path, optional
+        Folder for per-scenario results (``<split>_<index>_p<passage>.json``).
+    max_full_solves : int
+        See :func:`oracle_search`.
+    """
+
+    name = "oracle"
+
+    def __init__(self, cache_dir=None, max_full_solves: int = 64):
+        self.cache_dir = None if cache_dir is None else Path(cache_dir)
+        self.max_full_solves = int(max_full_solves)
+        self._action: np.ndarray | None = None
+        self.last_result: OracleResult | None = None
+
+    def describe(self) -> dict:
+        return {"name": self.name, "max_full_solves": self.max_full_solves,
+                "cache_dir": None if self.cache_dir is None else str(self.cache_dir)}
+
+    def _cache_path(self, env) -> Path | None:
+        if self.cache_dir is None:
+            return None
+        u = env.unwrapped
+        sid = getattr(u, "scenario_id", None)
+        if sid is None:
+            return None
+        d = sid.to_dict() if hasattr(sid, "to_dict") else dict(sid)
+        p = int(getattr(u, "passage", 0) or 0)
+        return self.cache_dir / f"{d['split']}_{int(d['index'])}_v{int(d.get('version', 0))}_p{p}.json"
+
+    def observe_env(self, env) -> OracleResult:
+        """Find (or load from the cache) the best action for the env's current scenario and passage."""
+        path = self._cache_path(env)
+        if path is not None and path.is_file():
+            res = OracleResult.from_json(json.loads(path.read_text()))
+        else:
+            res = oracle_search(env, max_full_solves=self.max_full_solves)
+            if path is not None:
+                path.parent.mkdir(parents=True, exist_ok=True)
+                tmp = path.with_suffix(".tmp")
+                tmp.write_text(json.dumps(res.to_json()))
+                tmp.replace(path)
+        self.last_result = res
+        self._action = np.asarray(res.action, dtype=np.int64)
+        return res
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        if self._action is None:
+            raise RuntimeError("OraclePolicy.predict needs observe_env(env) first (it is a privileged policy)")
+        obs = np.asarray(observation)
+        if obs.ndim == 2:
+            if obs.shape[0] != 1:
+                raise ValueError("OraclePolicy serves one env at a time (observe_env per env)")
+            return self._action[None, :].copy(), state
+        return self._action.copy(), state

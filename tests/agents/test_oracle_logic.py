@@ -1,0 +1,65 @@
+"""Oracle search logic on made-up responses (no solver needed): superposition screening and selection."""
+
+import itertools
+
+import numpy as np
+import pytest
+
+from agents.oracle import BandResponses, all_actions, screen_actions, select_best
+
+
+def test_all_actions__every_combination_once():
+    a = all_actions(3)
+    assert a.shape == (27, 3)
+    assert {tuple(r) for r in a} == set(itertools.product(range(3), repeat=3))
+    with pytest.raises(ValueError, match="n_bands"):
+        all_actions(0)
+
+
+@pytest.mark.parametrize("nb", [1, 2, 3, 5])
+def test_screen_actions__equals_brute_force_superposition(nb):
+    rng = np.random.default_rng(nb)
+    nt, non = 30, 40
+    p0 = rng.uniform(5e4, 7e4, non)
+    base = np.r_[rng.normal(0, 0.1, nt), p0 + rng.normal(0, 1e3, non)]
+    delta = rng.normal(0, 1.0, (nb, 3, nt + non)) * np.r_[np.full(nt, 0.2), np.full(non, 2e4)]
+    br = BandResponses(base=base, delta=delta, n_t=nt, static_on=p0, n_linear_solves=0, histories={})
+    s = screen_actions(br)
+    for i, a in enumerate(s["actions"]):
+        tot = base + sum(delta[b, a[b]] for b in range(nb))
+        F = tot[nt:]
+        assert s["carbody_acceleration_max"][i] == pytest.approx(np.abs(tot[:nt]).max(), rel=1e-12)
+        assert s["unloading_ratio_max"][i] == pytest.approx(np.max((p0 - F) / p0), rel=1e-12)
+        assert s["contact_force_min"][i] == pytest.approx(F.min(), rel=1e-12, abs=1e-6)
+        assert s["contact_lost"][i] == (F.min() <= 0)
+    assert s["contact_lost"].any() or nb < 3  # the made-up forces do go negative for some actions
+
+
+def test_select_best__finds_the_true_best_with_few_full_solves():
+    rng = np.random.default_rng(0)
+    n = 200
+    true = rng.normal(-5.0, 1.0, n)
+    lost = rng.random(n) < 0.3
+    ub = np.where(lost, true + rng.uniform(0.0, 2.0, n), true)  # valid upper bounds
+    lin = np.where(lost, true - 3.0, true)  # the linear prediction is wrong where contact is lost
+    calls = []
+
+    def full(i):
+        calls.append(i)
+        assert lost[i]
+        return true[i]
+
+    sel = select_best(lin, lost, ub, full)
+    assert sel["index"] == int(np.argmax(true))
+    assert sel["proven"] and sel["n_full_solves"] == len(calls) < lost.sum()
+
+
+def test_select_best__cap_reported_and_all_lost_case():
+    true = np.array([-9.0, -8.0, -7.5])
+    lost = np.array([True, True, True])
+    sel = select_best(true - 1, lost, true + 2.0, lambda i: true[i], max_full_solves=1)
+    assert not sel["proven"] and sel["n_full_solves"] == 1
+    sel = select_best(true - 1, lost, true + 0.1, lambda i: true[i])
+    assert sel["index"] == 2 and sel["proven"]
+    with pytest.raises(RuntimeError, match="no candidate"):
+        select_best(true, lost, true, lambda i: true[i], max_full_solves=0)
