@@ -1,0 +1,142 @@
+"""``tbi env-demo``: run one episode of ``tbi_env/TrackMaintenance-v0`` with a chosen action, print the reward breakdown.
+
+Examples::
+
+    tbi env-demo --action 0,2,2,0,0,0,0,0 --seed 1
+    tbi env-demo --action 1,2,2,2,2,0,0,0 --scenario 3 --split validation --model small --json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from typing import Any
+
+import numpy as np
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser(
+        "env-demo",
+        help="run one TrackMaintenance episode with a fixed action and print the reward breakdown",
+        description=(
+            "Run one episode of tbi_env/TrackMaintenance-v0: reset (by seed or a fixed scenario), apply the "
+            "given action (one method per wavelength band: 0 leave, 1 grind, 2 tamp) before every passage, and "
+            "print the reward terms, the maintenance cost and the solver's peak responses."
+        ),
+    )
+    p.add_argument(
+        "--action",
+        default=None,
+        help="comma-separated methods, one per band (0 leave, 1 grind, 2 tamp); default: leave every band",
+    )
+    p.add_argument("--seed", type=int, default=None, help="reset seed (a random train-split scenario)")
+    p.add_argument("--scenario", type=int, default=None, help="fixed scenario index (overrides --seed)")
+    p.add_argument(
+        "--split", default=None, choices=["train", "validation", "test"], help="split of --scenario (default validation)"
+    )
+    p.add_argument("--model", default="paper", help='solver model: "paper" (default), "small" (tests only) or a TOML path')
+    p.add_argument("--passages", type=int, default=1, help="passages per episode (sequential mode if > 1)")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    p.set_defaults(func=run)
+
+
+def _parse_action(text: str | None, n_bands: int) -> list[int]:
+    if text is None:
+        return [0] * n_bands
+    try:
+        values = [int(v) for v in text.replace(" ", "").split(",") if v != ""]
+    except ValueError:
+        raise ValueError(f"--action must be comma-separated integers 0/1/2, got {text!r}") from None
+    if len(values) != n_bands:
+        raise ValueError(f"--action needs {n_bands} values (one per band), got {len(values)}: {text!r}")
+    return values
+
+
+def _jsonable(v: Any) -> Any:
+    if isinstance(v, dict):
+        return {k: _jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, np.ndarray):
+        return _jsonable(v.tolist())
+    if isinstance(v, (np.floating, float)):
+        return float(v) if math.isfinite(v) else None
+    if isinstance(v, (np.integer,)):
+        return int(v)
+    if isinstance(v, np.bool_):
+        return bool(v)
+    return v
+
+
+def run(args: argparse.Namespace) -> int:
+    import gymnasium as gym
+
+    import tbi_env  # noqa: F401  (registers the env id)
+
+    if args.passages < 1:
+        raise ValueError(f"--passages must be >= 1, got {args.passages}")
+    env = gym.make("tbi_env/TrackMaintenance-v0", model=args.model, passages=args.passages)
+    u = env.unwrapped
+    try:
+        action = _parse_action(args.action, u.n_bands)
+        if args.scenario is not None:
+            options: dict[str, Any] = {"scenario": args.scenario}
+            if args.split is not None:
+                options["split"] = args.split
+            obs, info0 = env.reset(options=options)
+        else:
+            if args.split is not None:
+                raise ValueError("--split needs --scenario")
+            obs, info0 = env.reset(seed=args.seed)
+        steps = []
+        total = 0.0
+        terminated = truncated = False
+        while not (terminated or truncated):
+            obs, reward, terminated, truncated, info = env.step(action)
+            total += reward
+            steps.append({"reward": reward, **{k: v for k, v in info.items()}})
+    finally:
+        env.close()
+
+    out = {
+        "scenario": info0["scenario"],
+        "model": args.model,
+        "bands_m": [list(b) for b in u.bands],
+        "observation": dict(zip(u.observation_names, [float(v) for v in obs], strict=True)),
+        "action": action,
+        "return": total,
+        "passages": steps,
+    }
+    if args.json:
+        print(json.dumps(_jsonable(out), indent=2))
+        return 0
+
+    sc = info0["scenario"]
+    print(f"TrackMaintenance-v0  model={args.model}  scenario {sc['split']}/{sc['index']} (set v{sc['version']})")
+    print(f"action {action}  (0 leave, 1 grind, 2 tamp; bands {', '.join(f'{a:g}-{b:g}' for a, b in u.bands)} m)")
+    for s in steps:
+        print(f"\npassage {s['passage'] + 1}/{u.passages} at {s['speed_kmh']:.1f} km/h")
+        print(f"  {'band [m]':>12} {'rms before [mm]':>16} {'rms after [mm]':>15}")
+        for k, b in enumerate(u.bands):
+            print(f"  {b[0]:>5g}-{b[1]:<6g} {s['band_rms_true_mm'][k]:>16.4f} {s['band_rms_true_after_mm'][k]:>15.4f}")
+        c = s["cost"]
+        print(
+            f"  maintenance cost {c['maintenance_cost_eur']:>10.0f} EUR  (mobilisation grind {c['cost_mobilisation_grind_eur']:.0f},"
+            f" tamp {c['cost_mobilisation_tamp_eur']:.0f}; per metre grind {c['cost_grind_eur']:.0f}, tamp {c['cost_tamp_eur']:.0f})"
+        )
+        if s["solver_failed"]:
+            print(f"  SOLVER FAILED: {s['failure_reason']}")
+        else:
+            print(
+                f"  car body acceleration max {s['carbody_acceleration_max']:.4f} m/s² (limit {u.carbody_acceleration_limit:g}),"
+                f" unloading ratio max {s['unloading_ratio_max']:.4f} (limit {u.unloading_ratio_limit:g}),"
+                f" contact lost {s['contact_lost']}"
+            )
+        print(
+            f"  reward {s['reward']:+.5f} = cost {s['reward_cost']:+.5f} + comfort {s['reward_comfort']:+.5f}"
+            f" + safety {s['reward_safety']:+.5f}"
+        )
+    print(f"\nepisode return {total:+.5f}")
+    return 0

@@ -1,0 +1,39 @@
+"""Gymnasium environments of tbi-env.
+
+``tbi_env/TrackMaintenance-v0`` -> :class:`~tbi_env.envs.track_maintenance.TrackMaintenanceEnv`
+(registered on ``import tbi_env``). Collaborators that can be injected (or given as dicts of their
+fields): :class:`~tbi_env.envs.maintenance.MaintenanceModel`, :class:`~tbi_env.envs.reward.RewardFn`,
+:class:`~tbi_env.envs.deterioration.DeteriorationModel`, :class:`~tbi_env.envs.scenarios.ScenarioGenerator`.
+"""
+
+from tbi_env.envs.deterioration import DeteriorationModel
+from tbi_env.envs.maintenance import GRIND, LEAVE, METHODS, TAMP, MaintenanceModel
+from tbi_env.envs.reward import REWARD_TERMS, RewardFn
+from tbi_env.envs.scenarios import (
+    DEFAULT_SPLIT,
+    SCENARIO_SET_VERSION,
+    SPLIT_SIZES,
+    ScenarioGenerator,
+    ScenarioId,
+    n_scenarios,
+)
+from tbi_env.envs.track_maintenance import DEFAULT_BANDS, TrackMaintenanceEnv
+
+__all__ = [
+    "DEFAULT_BANDS",
+    "DEFAULT_SPLIT",
+    "GRIND",
+    "LEAVE",
+    "METHODS",
+    "REWARD_TERMS",
+    "SCENARIO_SET_VERSION",
+    "SPLIT_SIZES",
+    "TAMP",
+    "DeteriorationModel",
+    "MaintenanceModel",
+    "RewardFn",
+    "ScenarioGenerator",
+    "ScenarioId",
+    "TrackMaintenanceEnv",
+    "n_scenarios",
+]

@@ -1,0 +1,144 @@
+"""Reward of the track-maintenance environment: maintenance cost vs ride comfort vs running safety.
+
+.. math::
+
+    r = \\underbrace{-\\frac{C}{C_0}}_{\\texttt{reward\\_cost}}
+        \\underbrace{- w_c \\left(\\frac{a_{max}}{a_{lim}}\\right)^{p}}_{\\texttt{reward\\_comfort}}
+        \\underbrace{- w_s \\left(\\frac{u_{max}}{u_{lim}}\\right)^{p} - P_{jump}\\,[\\text{contact lost}]}
+        _{\\texttt{reward\\_safety}}
+
+* ``C`` maintenance cost of the action [EUR] (:mod:`tbi_env.envs.maintenance`), ``C0 = cost_scale_eur``
+  (default 10 000 EUR: one reward unit is 10 kEUR, about the cost of one tamping intervention on the
+  modelled section).
+* ``a_max`` peak vertical acceleration of the central car body [m/s²] over the passage, ``a_lim`` its
+  limit, default 1.3 m/s² (Chinese HSR comfort limit TB 10621 and EN 1990 A2 "good" level, physics.md §4.3).
+* ``u_max`` peak wheel-unloading ratio ΔP/P [1] over all wheelsets, ``u_lim`` its limit, default 0.8 (the
+  transient limit of Chinese HSR test practice; 0.6 is the quasi-static one, physics.md §4.3: the peaks of
+  an unfiltered dynamic simulation are transient values). A lost contact gives ``u = 1`` and the extra
+  penalty ``P_jump`` (``contact_loss_penalty``, default 5: a wheel jump is a safety event).
+* ``p`` exponent (default 2): a quadratic penalty that grows smoothly below the limits and steeply above;
+  being exactly at a limit costs ``w`` reward units.
+* **Solver failure** (divergence, non-finite results): ``reward_comfort = 0`` and
+  ``reward_safety = -divergence_penalty`` (default 20, worse than any physical outcome in the scenario
+  distribution), the cost term is kept (Grid2Op: failure is data, the episode ends with the reason in info).
+
+The total is the python sum of the three terms in this order, so ``reward == sum(terms.values())`` exactly.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, fields
+from typing import Any
+
+REWARD_TERMS = ("reward_cost", "reward_comfort", "reward_safety")
+
+
+@dataclass(frozen=True, kw_only=True)
+class RewardFn:
+    """Default reward (see the module docstring). Call it to get ``(total, terms)``.
+
+    Attributes
+    ----------
+    cost_scale_eur : float
+        ``C0``, cost per reward unit [EUR], > 0. Default 10 000.
+    comfort_weight : float
+        ``w_c`` [1], >= 0. Default 1.0.
+    carbody_acceleration_limit : float
+        ``a_lim`` [m/s²], > 0. Default 1.3.
+    safety_weight : float
+        ``w_s`` [1], >= 0. Default 2.0.
+    unloading_ratio_limit : float
+        ``u_lim`` [1], in (0, 1]. Default 0.8.
+    contact_loss_penalty : float
+        ``P_jump`` [1], >= 0. Default 5.0.
+    divergence_penalty : float
+        Safety term when the solver fails [1], >= 0. Default 20.0.
+    exponent : float
+        ``p`` [1], >= 1. Default 2.0.
+    """
+
+    cost_scale_eur: float = 10_000.0
+    comfort_weight: float = 1.0
+    carbody_acceleration_limit: float = 1.3
+    safety_weight: float = 2.0
+    unloading_ratio_limit: float = 0.8
+    contact_loss_penalty: float = 5.0
+    divergence_penalty: float = 20.0
+    exponent: float = 2.0
+
+    def __post_init__(self) -> None:
+        def num(name: str) -> float:
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ValueError(f"reward_fn.{name} must be a finite number, got {v!r}")
+            return float(v)
+
+        for name in ("cost_scale_eur", "carbody_acceleration_limit"):
+            if num(name) <= 0:
+                raise ValueError(f"reward_fn.{name} must be > 0, got {getattr(self, name)!r}")
+        for name in ("comfort_weight", "safety_weight", "contact_loss_penalty", "divergence_penalty"):
+            if num(name) < 0:
+                raise ValueError(f"reward_fn.{name} must be >= 0, got {getattr(self, name)!r}")
+        if not 0 < num("unloading_ratio_limit") <= 1:
+            raise ValueError(f"reward_fn.unloading_ratio_limit must be in (0, 1], got {self.unloading_ratio_limit!r}")
+        if num("exponent") < 1:
+            raise ValueError(f"reward_fn.exponent must be >= 1, got {self.exponent!r}")
+
+    @classmethod
+    def from_value(cls, value: Any) -> Any:
+        """``None`` -> defaults; a dict -> ``RewardFn(**dict)``; any callable (a custom reward) as is."""
+        if value is None:
+            return cls()
+        if isinstance(value, Mapping):
+            known = {f.name for f in fields(cls)}
+            unknown = set(value) - known
+            if unknown:
+                raise ValueError(f"reward_fn: unknown field(s) {sorted(unknown)}; valid: {sorted(known)}")
+            return cls(**dict(value))
+        if callable(value):
+            return value
+        raise TypeError(f"reward_fn must be None, a dict or a callable, got {type(value).__name__}")
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    def __call__(
+        self,
+        *,
+        maintenance_cost_eur: float,
+        carbody_acceleration_max: float,
+        unloading_ratio_max: float,
+        contact_lost: bool,
+        diverged: bool = False,
+    ) -> tuple[float, dict[str, float]]:
+        """Return ``(total, terms)``; ``terms`` has the keys :data:`REWARD_TERMS` (python floats).
+
+        Parameters
+        ----------
+        maintenance_cost_eur : float
+            Cost of the action [EUR].
+        carbody_acceleration_max : float
+            Peak vertical acceleration of the central car body [m/s²].
+        unloading_ratio_max : float
+            Peak wheel-unloading ratio [1].
+        contact_lost : bool
+            Whether any wheel lost contact.
+        diverged : bool
+            Whether the solver failed (the responses are then ignored).
+        """
+        cost = -float(maintenance_cost_eur) / self.cost_scale_eur
+        if diverged:
+            comfort = 0.0
+            safety = -float(self.divergence_penalty)
+        else:
+            a = float(carbody_acceleration_max) / self.carbody_acceleration_limit
+            u = float(unloading_ratio_max) / self.unloading_ratio_limit
+            comfort = -self.comfort_weight * abs(a) ** self.exponent
+            safety = -self.safety_weight * abs(u) ** self.exponent
+            if contact_lost:
+                safety -= self.contact_loss_penalty
+        terms = {"reward_cost": float(cost), "reward_comfort": float(comfort), "reward_safety": float(safety)}
+        total = float(sum(terms.values()))
+        return total, terms

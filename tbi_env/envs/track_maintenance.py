@@ -1,0 +1,703 @@
+"""The Gymnasium environment ``tbi_env/TrackMaintenance-v0`` (see :class:`TrackMaintenanceEnv`)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from tbi_env.envs._threads import limited_threads
+from tbi_env.envs.deterioration import DeteriorationModel
+from tbi_env.envs.maintenance import LEAVE, METHODS, MaintenanceModel
+from tbi_env.envs.reward import REWARD_TERMS, RewardFn
+from tbi_env.envs.scenarios import (
+    DEFAULT_SPLIT,
+    SPLIT_SIZES,
+    ScenarioGenerator,
+    ScenarioId,
+    check_scenario,
+    scenario_seed_sequence,
+    spawn_streams,
+    validate_bands,
+)
+from tbi_env.envs.spaces import ActionCodec, ObservationCodec, band_label
+
+DEFAULT_BANDS: list[list[float]] = [
+    [0.1, 1.0],
+    [1.0, 5.0],
+    [5.0, 12.0],
+    [12.0, 20.0],
+    [20.0, 30.0],
+    [30.0, 60.0],
+    [60.0, 90.0],
+    [90.0, 150.0],
+]
+"""The paper's sub-intervals of 0.1-150 m (its Sections 4.1 and 4.2) [m]."""
+
+_SUMMARY_KEYS = ("carbody_acceleration_max", "unloading_ratio_max", "contact_lost")
+
+
+class TrackMaintenanceEnv(gym.Env):
+    r"""## Description
+
+    Track-maintenance decisions for a high-speed railway bridge, judged by a full train-rail-bridge
+    interaction (TRBI) simulation. Each decision chooses, for every wavelength band of the vertical rail
+    irregularity, to **leave** it, **grind** it or **tamp** it. The maintenance is applied to the
+    irregularity in the spectral domain (same phases, band amplitudes multiplied by the method's
+    wavelength-dependent residual factor), then a train passes over the paper's six-span bridge
+    (``tbi_env.simulate``: finite-element rail and bridge beams, 10-DOF vehicles, Hertz contact with
+    loss of contact), and the reward weighs the maintenance cost against the ride comfort (peak
+    vertical acceleration of the central car body) and the running safety (peak wheel-unloading ratio,
+    wheel jumps).
+
+    By default an episode is **one decision and one passage** (a contextual bandit). With
+    ``passages > 1`` the same track (same phases: "track memory") is travelled repeatedly, one
+    decision before each passage, deteriorating between passages by an exponential band-wise model
+    (`tbi_env.envs.deterioration`) with the treated bands restored by the maintenance.
+
+    The model follows Y. Zhang et al., "Vibration of Train-Rail-Bridge Interaction Considering Rail
+    Irregularity with Arbitrary Wavelength", Int. J. Engineering 28(4), 2015 (the paper); the
+    irregularity is the German high-speed spectrum (low interference) of its Eq. (1) over 0.1-150 m.
+
+    ## Action Space
+
+    `MultiDiscrete([3] * n_bands)`: one method per wavelength band, **0 = leave, 1 = grind, 2 = tamp**.
+    Default bands (the paper's sub-intervals) [m]: 0.1-1, 1-5, 5-12, 12-20, 20-30, 30-60, 60-90, 90-150.
+
+    | method | residual amplitude factor rho(lambda) | default numbers (source) |
+    |---|---|---|
+    | grind | `1 - (1 - r_g) / (1 + (lambda/lambda_g)^4)`: short waves only | r_g = 0.2, lambda_g = 1 m (physics.md §5: r 0.1-0.3 below 0.3 m; EN 13231-3 bands up to 1 m) |
+    | tamp | `1 - (1 - r_t) / (1 + (3 m/lambda)^4) / (1 + (lambda/25 m)^2)`: 3-25 m, weakly beyond | r_t = 0.5 (physics.md §5: 30-60 % D1 SD reduction; EN 13848 D1 = 3-25 m) |
+
+    The factor applied to a treated band is `min(1, max(rho(lambda), 0.5 * rms_nominal / rms_now))`: no
+    treatment brings a band below half the nominal spectrum's RMS (as-new quality), and none increases
+    it. Cost = a mobilisation cost per method used (5 000 EUR each: about one hour of possession at
+    50 293 SEK/h) + per band treated, cost per metre x treated length (grinding 4.4 EUR/m = 50 SEK/m,
+    tamping 3.5 EUR/m = 40 SEK/m; Swedish LCC code `abdeaitali/rurut`, INNOTRACK D4.5.5, physics.md §5).
+    The treated length is the irregularity window, i.e. all track the train runs on in the model
+    (bridge and approach embankments; `env.unwrapped.treated_length_m`, 532 m for the paper model).
+    All of these are fields of `MaintenanceModel` (argument `maintenance`). Invalid actions (wrong
+    shape, values outside {0, 1, 2}, non-integer or non-numeric values) raise `ValueError`.
+
+    ## Observation Space
+
+    A flat `Box` of `float32` with finite bounds, what a track-recording car measures before the decision
+    (`env.unwrapped.observation_names`, `observation_units`; physical value = obs x `observation_scale`):
+
+    | index | name | unit | scaling (obs = ...) | bounds |
+    |---|---|---|---|---|
+    | 0 .. n-1 | `band_rms_<lmin>-<lmax>m` | mm | band RMS / nominal band RMS | [0, 10] |
+    | n | `speed` | km/h | speed / 400 km/h | [0, 1.5] |
+    | n+1 .. 2n (only if passages > 1) | `years_since_<lmin>-<lmax>m` | yr | years since the band was last treated / 10 yr | [0, 5] |
+    | 2n+1 (only if passages > 1) | `passages_left` | 1 | passages still to run / passages | [0, 1] |
+
+    The band RMS is the RMS over the irregularity window of the band component of the irregularity, with
+    optional relative measurement noise (`observation_noise`, a normal factor `1 + sigma * N(0, 1)`,
+    drawn from the scenario's own noise stream); the nominal band RMS is `sqrt` of the nominal spectrum's
+    variance over the band (0.1-1 m: 0.005 mm ... 90-150 m: 2.2 mm for german-low), so a band entry reads
+    as the band's amplitude factor relative to the nominal spectrum. Values beyond the bounds are clipped.
+
+    ## Rewards
+
+    `reward = reward_cost + reward_comfort + reward_safety` (the python sum of the three terms, exactly):
+
+    - `reward_cost = -C / C0`, with `C` the maintenance cost [EUR] and `C0 = 10 000 EUR`;
+    - `reward_comfort = -w_c * (a_max / 1.3 m/s^2)^2`, `a_max` the peak vertical acceleration of the
+      central car body, 1.3 m/s^2 the comfort limit (TB 10621, EN 1990 A2 "good"; physics.md §4.3), `w_c = 1`;
+    - `reward_safety = -w_s * (u_max / 0.8)^2 - 5 * [a wheel lost contact]`, `u_max` the peak
+      wheel-unloading ratio (0.8 the transient limit, 0.6 the quasi-static one; physics.md §4.3), `w_s = 2`.
+
+    A solver failure (divergence, non-finite output) ends the episode with `info["solver_failed"] = True`,
+    the reason in `info["failure_reason"]`, `reward_comfort = 0` and `reward_safety = -20`
+    (`divergence_penalty`); it never raises inside `step`. All weights, limits and penalties are fields of
+    `RewardFn` (argument `reward_fn`); any callable with the same keyword signature returning
+    `(total, terms)` can replace it. The terms are in `info` (`reward_cost`, `reward_comfort`,
+    `reward_safety`) with `maintenance_cost_eur`, the cost breakdown `cost`, `carbody_acceleration_max`
+    [m/s^2], `unloading_ratio_max`, `contact_lost`, the solver `summary`, `speed_kmh`,
+    `band_rms_true_mm` (before the maintenance) and `band_rms_true_after_mm`, `action`, `scenario`,
+    `passage`, `solver_failed`, `failure_reason`. No wall-clock time is put in `info`.
+
+    With the defaults neither doing nothing nor treating everything is optimal over the scenario
+    distribution; a condition-dependent policy does better (docs/environment.md, "Reward trade-off").
+
+    ## Starting State
+
+    `reset(seed=None, options=None)` draws a scenario. Without options, a scenario index of the
+    **train** split is drawn from `self.np_random`; `options={"scenario": k}` uses scenario `k` of the
+    **validation** split (0..99) and `options={"scenario": k, "split": "train" | "validation" | "test"}`
+    any split (test 0..199; train 0..2^62-1). Scenario `(split, k)` is built from
+    `numpy.random.SeedSequence([tag, version, split code, k])` alone (`tbi_env.envs.scenarios`), so it is the
+    same in every process and every env instance, random resets never produce a validation or test
+    scenario, and every policy can be evaluated on exactly the same passages. A scenario fixes:
+
+    - the train speed, uniform on `speed_range_kmh` (default 200-400 km/h, the paper's range);
+    - the track condition per band: post-maintenance quality `q ~ LogNormal(log 0.6, 0.25)`, years since the
+      band was last treated `age ~ U(0, 5)`, growth rate `b = b_nominal * LogNormal(0, 0.3)` (b_nominal 0.3 /yr
+      below 1 m, 0.2 /yr for 1-25 m, 0.12 /yr for 25-70 m, 0.08 /yr beyond), and amplitude factor
+      `c = q * exp(b * age)` relative to the nominal spectrum (median about 1.1, 5-95 % about 0.6-2.0; the German
+      high-interference spectrum corresponds to c = 1.64);
+    - a fresh irregularity sample of the nominal spectrum over the full band (random phases on a long
+      periodic grid, `tbi_env.irregularity.sample_spectrum`) covering the whole wheel path, with the
+      band amplitudes multiplied by `c`;
+    - the speeds of later passages and the measurement noise (separate streams).
+
+    ## Episode End
+
+    - **Termination**: after `passages` passages (default 1, so every `step` terminates), or at once when
+      the solver fails (`info["solver_failed"]`).
+    - **Truncation**: never by the environment (`truncated` is always `False`); register or wrap with a
+      `TimeLimit` if you want one.
+
+    ## Arguments
+
+    | argument | default | meaning |
+    |---|---|---|
+    | `model` | `"paper"` | solver model: a preset name (`"paper"`, `"small"` — a shorter, coarser model **for tests only**), a TOML path, or a `ModelConfig` (not JSON-able) |
+    | `bands` | the 8 paper sub-intervals | contiguous wavelength bands `[[lmin, lmax], ...]` [m]; the sample covers `[bands[0][0], bands[-1][1])` |
+    | `spectrum` | `"german-low"` | nominal PSD (`tbi_env.irregularity.spectrum_names()`) |
+    | `speed_range_kmh` | `[200.0, 400.0]` | train-speed range [km/h] |
+    | `passages` | `1` | passages (decisions) per episode |
+    | `dt` | `None` | solver time step [s]; `None`: `min(dt_max, lmin / (steps_per_wavelength * v))` of the model's solver settings, fixed per speed |
+    | `contact_loss` | `True` | allow wheel-rail separation in the solver |
+    | `sample_dx_m` | `0.05` | spacing of the irregularity grid [m] (<= lmin / 2) |
+    | `observation_noise` | `0.0` | relative std of the band-RMS measurement noise [1] |
+    | `treated_length_m` | `None` | length charged per band treated [m]; `None`: the irregularity window |
+    | `maintenance` | `None` | `MaintenanceModel` or dict of its fields (residual factors, floor, costs) |
+    | `deterioration` | `None` | `DeteriorationModel` or dict (`interval_years` = 1, `growth_rate_per_year`, `growth_rate_sigma`) |
+    | `reward_fn` | `None` | `RewardFn` or dict of its fields (weights, limits, penalties), or a callable |
+    | `scenario_generator` | `None` | `ScenarioGenerator` or dict (`quality_median`, `quality_sigma`, `age_max_years`) |
+    | `max_threads` | `1` | BLAS/numba threads during a solve (scoped; `None` leaves them alone) |
+    | `render_mode` | `None` | `"rgb_array"` (matplotlib, headless) or `"ansi"` |
+
+    Every default is a plain JSON value, so `env.spec.to_json()` works; passing objects instead of dicts is
+    allowed but then the spec no longer serialises.
+
+    **Hooks** (on `env.unwrapped`; none of them touches the env's random generator): `bands`, `n_bands`,
+    `spectral_sample` (the current `SpectralSample`, before the decision), `speed_kmh`, `scenario_id`,
+    `band_rms_true_mm`, `band_condition` (amplitude factors vs nominal), `years_since_treated`,
+    `treated_sample(action)` (the `SpectralSample` after an action), `band_component(band_index, method)`
+    (the `Profile` of one band after one method; the treated profile of an action is the sum of its band
+    components), `passage_kwargs()` (the exact keyword arguments besides `irregularity` that `step`
+    passes to `tbi_env.simulate`), `reward_from_summary(summary, action)` (`(reward, terms)` exactly as
+    `step` computes them), `residual_factor(method, wavelength_m)`, `decode_observation(obs)`,
+    `carbody_acceleration_limit`, `unloading_ratio_limit`, `treated_length_m`, `irregularity_window`.
+
+    ## Version History
+
+    - v0: initial release (scenario-set version 1).
+    """
+
+    metadata = {"render_modes": ["rgb_array", "ansi"], "render_fps": 4}
+
+    def __init__(
+        self,
+        *,
+        model: Any = "paper",
+        bands: Sequence[Sequence[float]] | None = None,
+        spectrum: str = "german-low",
+        speed_range_kmh: Sequence[float] = (200.0, 400.0),
+        passages: int = 1,
+        dt: float | None = None,
+        contact_loss: bool = True,
+        sample_dx_m: float = 0.05,
+        observation_noise: float = 0.0,
+        treated_length_m: float | None = None,
+        maintenance: Any = None,
+        deterioration: Any = None,
+        reward_fn: Any = None,
+        scenario_generator: Any = None,
+        max_threads: int | None = 1,
+        render_mode: str | None = None,
+    ) -> None:
+        from tbi_env.irregularity import spectrum as _spectrum
+
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
+        self.render_mode = render_mode
+        self._bands = tuple(validate_bands(DEFAULT_BANDS if bands is None else bands))
+        if isinstance(passages, bool) or not isinstance(passages, (int, np.integer)) or passages < 1:
+            raise ValueError(f"passages must be an integer >= 1, got {passages!r}")
+        self._passages = int(passages)
+        if dt is not None and not (isinstance(dt, (int, float)) and not isinstance(dt, bool) and 0 < dt <= 0.01):
+            raise ValueError(f"dt must be None or a time step in (0, 0.01] s, got {dt!r}")
+        self._dt = None if dt is None else float(dt)
+        self._contact_loss = bool(contact_loss)
+        if not (isinstance(sample_dx_m, (int, float)) and 0 < sample_dx_m <= self._bands[0][0] / 2):
+            raise ValueError(
+                f"sample_dx_m must be in (0, lambda_min / 2 = {self._bands[0][0] / 2:g}] m, got {sample_dx_m!r}"
+            )
+        self._sample_dx = float(sample_dx_m)
+        if not (isinstance(observation_noise, (int, float)) and 0 <= observation_noise < np.inf):
+            raise ValueError(f"observation_noise must be a finite number >= 0, got {observation_noise!r}")
+        self._noise = float(observation_noise)
+        if max_threads is not None and (isinstance(max_threads, bool) or not isinstance(max_threads, int) or max_threads < 1):
+            raise ValueError(f"max_threads must be None or an integer >= 1, got {max_threads!r}")
+        self._max_threads = max_threads
+
+        self._spectrum = _spectrum(spectrum)
+        self._spectrum_name = self._spectrum.name
+        self.maintenance = MaintenanceModel.from_value(maintenance)
+        self.deterioration = DeteriorationModel.from_value(deterioration)
+        self.reward_fn = RewardFn.from_value(reward_fn)
+        self.scenario_generator = ScenarioGenerator.from_value(
+            scenario_generator, speed_range_kmh=tuple(float(v) for v in speed_range_kmh)
+        )
+        self._nominal_rates = self.deterioration.nominal_rates(self._bands)
+
+        # the solver model and the irregularity window it needs
+        self._model_arg = model
+        self._model_cfg = self._load_model(model)
+        self._x0, self._length = self._wheel_path_window(self._model_cfg)
+        if treated_length_m is None:
+            self._treated_length = float(self._length)
+        elif isinstance(treated_length_m, (int, float)) and 0 <= treated_length_m < np.inf:
+            self._treated_length = float(treated_length_m)
+        else:
+            raise ValueError(f"treated_length_m must be None or a finite number >= 0 [m], got {treated_length_m!r}")
+
+        self._nominal_rms_m = np.array([self._spectrum.rms(b) for b in self._bands])
+        self._action_codec = ActionCodec(len(self._bands))
+        self._obs_codec = ObservationCodec(
+            bands=self._bands,
+            nominal_rms_mm=tuple(float(v) for v in 1e3 * self._nominal_rms_m),
+            sequential=self._passages > 1,
+            passages=self._passages,
+        )
+        self.action_space = self._action_codec.space
+        self.observation_space = self._obs_codec.space
+
+        # episode state
+        self._sample = None  # SpectralSample before the next decision
+        self._rms_now_m: np.ndarray | None = None  # (n_bands,) true band RMS of _sample [m]
+        self._speed_kmh: float | None = None
+        self._scenario: ScenarioId | None = None
+        self._condition: np.ndarray | None = None  # (n_bands,) amplitude factor vs nominal [1]
+        self._years_since: np.ndarray | None = None  # (n_bands,) [yr]
+        self._rates: np.ndarray | None = None  # (n_bands,) [1/yr]
+        self._run_rng: np.random.Generator | None = None
+        self._noise_rng: np.random.Generator | None = None
+        self._passage = 0
+        self._done = False
+        self._last: dict[str, Any] | None = None  # data of the last passage, for render
+        self._closed = False
+
+    # ------------------------------------------------------------------------------------ model
+    @staticmethod
+    def _load_model(model: Any):
+        import tbi_env
+
+        if isinstance(model, str):
+            return tbi_env.load_model(model)
+        if hasattr(model, "solver") and hasattr(model, "bridge"):
+            return model
+        raise TypeError(f"model must be a preset name, a TOML path or a ModelConfig, got {type(model).__name__}")
+
+    def _wheel_path_window(self, cfg) -> tuple[float, float]:
+        """(x0, length) [m] of the irregularity window: the modelled rail, extended if needed to every
+        position a wheel reaches at the fastest speed of the range (``tbi_env.physics.api.passage_geometry``)."""
+        from tbi_env.physics.api import passage_geometry
+
+        before, after = cfg.embankment_lengths
+        lo, hi = -float(before), float(cfg.bridge.length + after)
+        v_max = self.scenario_generator.speed_range_kmh[1] / 3.6
+        dt = self._resolved_dt(self.scenario_generator.speed_range_kmh[1])
+        x0w, n_steps = passage_geometry(cfg, v_max, dt)
+        lo = min(lo, float(x0w.min()) - 1.0)
+        hi = max(hi, float(x0w.max() + v_max * (n_steps + 1) * dt) + 1.0)
+        return lo, hi - lo
+
+    # -------------------------------------------------------------------------------- properties
+    @property
+    def bands(self) -> tuple[tuple[float, float], ...]:
+        """Wavelength bands ``((lmin, lmax), ...)`` [m], one per action entry."""
+        return self._bands
+
+    @property
+    def n_bands(self) -> int:
+        return len(self._bands)
+
+    @property
+    def passages(self) -> int:
+        return self._passages
+
+    @property
+    def observation_names(self) -> list[str]:
+        """Name of every observation entry, in order."""
+        return self._obs_codec.names
+
+    @property
+    def observation_units(self) -> list[str]:
+        """Physical unit of every observation entry."""
+        return self._obs_codec.units
+
+    @property
+    def observation_scale(self) -> np.ndarray:
+        """Physical value = observation x scale (float64, one per entry; no offsets)."""
+        c = self._obs_codec
+        s = list(c.nominal_rms_mm) + [c.SPEED_SCALE_KMH]
+        if c.sequential:
+            s += [c.AGE_SCALE_YEARS] * self.n_bands + [float(self._passages)]
+        return np.asarray(s, dtype=float)
+
+    @property
+    def band_rms_observation_names(self) -> list[str]:
+        return [f"band_rms_{band_label(b)}" for b in self._bands]
+
+    @property
+    def speed_observation_name(self) -> str:
+        return "speed"
+
+    def decode_observation(self, obs: np.ndarray) -> dict[str, float]:
+        """Physical values of an observation, ``{name: value}`` (mm, km/h, yr, 1)."""
+        o = np.asarray(obs, dtype=float)
+        if o.shape != self.observation_space.shape:
+            raise ValueError(f"obs must have shape {self.observation_space.shape}, got {o.shape}")
+        return {n: float(v) for n, v in zip(self.observation_names, o * self.observation_scale, strict=True)}
+
+    @property
+    def nominal_band_rms_mm(self) -> np.ndarray:
+        """RMS of the nominal spectrum in each band [mm], shape (n_bands,)."""
+        return 1e3 * self._nominal_rms_m.copy()
+
+    @property
+    def carbody_acceleration_limit(self) -> float:
+        """Comfort limit of the reward [m/s²] (``nan`` for a custom reward without one)."""
+        return float(getattr(self.reward_fn, "carbody_acceleration_limit", math.nan))
+
+    @property
+    def unloading_ratio_limit(self) -> float:
+        """Unloading-ratio limit of the reward [1] (``nan`` for a custom reward without one)."""
+        return float(getattr(self.reward_fn, "unloading_ratio_limit", math.nan))
+
+    @property
+    def treated_length_m(self) -> float:
+        """Length charged per band treated [m]."""
+        return self._treated_length
+
+    @property
+    def irregularity_window(self) -> tuple[float, float]:
+        """``(x0, length)`` [m] of the irregularity sample (the modelled rail)."""
+        return self._x0, self._length
+
+    def residual_factor(self, method: int, wavelength_m: np.ndarray) -> np.ndarray:
+        """Residual amplitude factor of a method [1] (without the quality floor), see `MaintenanceModel`."""
+        return self.maintenance.residual(method, wavelength_m)
+
+    def _require_reset(self) -> None:
+        if self._sample is None:
+            raise RuntimeError("call reset() before using the environment's scenario (no scenario loaded)")
+
+    @property
+    def spectral_sample(self):
+        """The current irregularity as a ``SpectralSample`` (before the next decision)."""
+        self._require_reset()
+        return self._sample
+
+    @property
+    def speed_kmh(self) -> float:
+        """Train speed of the next passage [km/h]."""
+        self._require_reset()
+        return float(self._speed_kmh)
+
+    @property
+    def scenario_id(self) -> ScenarioId:
+        self._require_reset()
+        return self._scenario
+
+    @property
+    def band_rms_true_mm(self) -> np.ndarray:
+        """True RMS of each band of the current irregularity over the window [mm], shape (n_bands,)."""
+        self._require_reset()
+        return 1e3 * self._rms_now_m.copy()
+
+    @property
+    def band_condition(self) -> np.ndarray:
+        """Amplitude factor of each band relative to the nominal spectrum [1], shape (n_bands,)."""
+        self._require_reset()
+        return self._condition.copy()
+
+    @property
+    def years_since_treated(self) -> np.ndarray:
+        """Years since each band was last treated [yr], shape (n_bands,)."""
+        self._require_reset()
+        return self._years_since.copy()
+
+    # ------------------------------------------------------------------------------ maintenance
+    def _factors(self, action: np.ndarray) -> dict[tuple[float, float], Any]:
+        return {
+            band: self.maintenance.band_factor(int(m), float(self._rms_now_m[k]), float(self._nominal_rms_m[k]))
+            for k, (band, m) in enumerate(zip(self._bands, action, strict=True))
+            if m != LEAVE
+        }
+
+    def treated_sample(self, action: Any):
+        """The ``SpectralSample`` after applying ``action`` to the current irregularity (no side effects)."""
+        self._require_reset()
+        a = self._action_codec.decode(action)
+        factors = self._factors(a)
+        return self._sample.scaled(factors) if factors else self._sample
+
+    def band_component(self, band_index: int, method: int):
+        """``Profile`` of band ``band_index`` after ``method`` (0 leave, 1 grind, 2 tamp) [m].
+
+        The treated profile of an action is the sum over bands ``k`` of ``band_component(k, action[k])``.
+        """
+        self._require_reset()
+        if isinstance(band_index, bool) or not isinstance(band_index, (int, np.integer)) or not (
+            0 <= band_index < self.n_bands
+        ):
+            raise ValueError(f"band_index must be an integer in [0, {self.n_bands - 1}], got {band_index!r}")
+        if isinstance(method, bool) or not isinstance(method, (int, np.integer)) or not 0 <= method < len(METHODS):
+            raise ValueError(f"method must be 0 (leave), 1 (grind) or 2 (tamp), got {method!r}")
+        band = self._bands[band_index]
+        part = self._sample.restricted(band)
+        if method != LEAVE:
+            part = part.scaled(
+                {
+                    band: self.maintenance.band_factor(
+                        int(method), float(self._rms_now_m[band_index]), float(self._nominal_rms_m[band_index])
+                    )
+                }
+            )
+        return part.profile()
+
+    def cost_breakdown(self, action: Any) -> dict[str, float]:
+        """Cost breakdown of an action [EUR] (see `MaintenanceModel.cost_eur`)."""
+        return self.maintenance.cost_eur(self._action_codec.decode(action), self._treated_length)
+
+    # ----------------------------------------------------------------------------------- solver
+    def _resolved_dt(self, speed_kmh: float) -> float:
+        if self._dt is not None:
+            return self._dt
+        s = self._model_cfg.solver
+        v = speed_kmh / 3.6
+        dt = min(s.dt_max, self._bands[0][0] / (s.steps_per_wavelength * v))
+        return float(max(dt, s.dt_min))
+
+    def passage_kwargs(self) -> dict[str, Any]:
+        """Keyword arguments of ``tbi_env.simulate`` for the next passage, besides ``irregularity``."""
+        self._require_reset()
+        return {
+            "speed_kmh": float(self._speed_kmh),
+            "model": self._model_arg,
+            "dt": self._resolved_dt(self._speed_kmh),
+            "contact_loss": self._contact_loss,
+        }
+
+    def _run_passage(self, profile) -> tuple[Any, dict[str, Any] | None, str]:
+        """Run the solver; return (result or None, summary or None, failure reason or "")."""
+        import tbi_env
+        from tbi_env.physics.errors import DivergenceError
+
+        try:
+            with limited_threads(self._max_threads):
+                res = tbi_env.simulate(irregularity=profile, **self.passage_kwargs())
+                summary = _plain(dict(res.summary()))
+        except (DivergenceError, FloatingPointError, ArithmeticError, np.linalg.LinAlgError) as exc:
+            return None, None, f"{type(exc).__name__}: {exc}"
+        bad = [k for k in _SUMMARY_KEYS if k not in summary]
+        if bad:
+            return None, None, f"solver summary lacks {bad}"
+        nonfinite = [k for k, v in summary.items() if isinstance(v, float) and not math.isfinite(v)]
+        if nonfinite:
+            return None, None, f"non-finite solver output: {nonfinite}"
+        return res, summary, ""
+
+    # ----------------------------------------------------------------------------------- reward
+    def reward_from_summary(self, summary: Mapping[str, Any] | None, action: Any) -> tuple[float, dict[str, float]]:
+        """``(reward, terms)`` for a solver summary and an action, exactly as ``step`` computes them.
+
+        ``summary=None`` (or one with non-finite values) is treated as a solver failure.
+        """
+        cost = self.maintenance.cost_eur(self._action_codec.decode(action), self._treated_length)
+        diverged = summary is None or any(
+            isinstance(summary.get(k), float) and not math.isfinite(summary[k]) for k in _SUMMARY_KEYS
+        )
+        return self._reward(cost["maintenance_cost_eur"], None if diverged else summary)
+
+    def _reward(self, cost_eur: float, summary: Mapping[str, Any] | None) -> tuple[float, dict[str, float]]:
+        if summary is None:
+            total, terms = self.reward_fn(
+                maintenance_cost_eur=cost_eur,
+                carbody_acceleration_max=math.nan,
+                unloading_ratio_max=math.nan,
+                contact_lost=False,
+                diverged=True,
+            )
+        else:
+            total, terms = self.reward_fn(
+                maintenance_cost_eur=cost_eur,
+                carbody_acceleration_max=float(summary["carbody_acceleration_max"]),
+                unloading_ratio_max=float(summary["unloading_ratio_max"]),
+                contact_lost=bool(summary["contact_lost"]),
+                diverged=False,
+            )
+        terms = {k: float(v) for k, v in terms.items()}
+        return float(total), terms
+
+    # ------------------------------------------------------------------------------- scenarios
+    def _load_scenario(self, split: str, index: int) -> None:
+        from tbi_env.irregularity import sample_spectrum
+
+        seq = scenario_seed_sequence(split, index)
+        rng_cond, rng_irr, rng_run, rng_noise = spawn_streams(seq)
+        cond = self.scenario_generator.draw_condition(
+            rng_cond, self._nominal_rates, self.deterioration.growth_rate_sigma
+        )
+        nominal = sample_spectrum(
+            self._spectrum,
+            length=self._length,
+            dx=self._sample_dx,
+            band=(self._bands[0][0], self._bands[-1][1]),
+            rng=rng_irr,
+            x0=self._x0,
+        )
+        factors = cond.factors
+        self._sample = nominal.scaled({b: float(c) for b, c in zip(self._bands, factors, strict=True)})
+        self._rms_now_m = np.asarray(self._sample.band_rms(self._bands), dtype=float)
+        self._condition = np.asarray(factors, dtype=float)
+        self._years_since = np.asarray(cond.age_years, dtype=float)
+        self._rates = np.asarray(cond.growth_rate_per_year, dtype=float)
+        self._speed_kmh = float(cond.speed_kmh)
+        self._scenario = ScenarioId(split, int(index))
+        self._run_rng, self._noise_rng = rng_run, rng_noise
+        self._passage = 0
+        self._done = False
+
+    def _observe(self) -> np.ndarray:
+        rms_mm = 1e3 * self._rms_now_m
+        if self._noise > 0:
+            rms_mm = rms_mm * np.maximum(0.0, 1.0 + self._noise * self._noise_rng.standard_normal(self.n_bands))
+        return self._obs_codec.encode(
+            rms_mm, self._speed_kmh, self._years_since, self._passages - self._passage
+        )
+
+    # --------------------------------------------------------------------------------- gym API
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        options = {} if options is None else dict(options)
+        unknown = set(options) - {"scenario", "split"}
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {sorted(unknown)}; valid: 'scenario', 'split'")
+        if "scenario" in options:
+            split, index = check_scenario(options.get("split", DEFAULT_SPLIT), options["scenario"])
+        elif "split" in options:
+            raise ValueError("options['split'] needs options['scenario'] (the scenario index within the split)")
+        else:
+            split, index = "train", int(self.np_random.integers(0, SPLIT_SIZES["train"]))
+        self._load_scenario(split, index)
+        self._last = None
+        if self.render_mode is not None:
+            self._last = {"profile_before": self._sample.profile(), "profile_after": None, "result": None, "info": None}
+        obs = self._observe()
+        info = {
+            "scenario": self._scenario.to_dict(),
+            "speed_kmh": float(self._speed_kmh),
+            "band_rms_true_mm": 1e3 * self._rms_now_m.copy(),
+            "band_condition": self._condition.copy(),
+            "years_since_treated": self._years_since.copy(),
+            "passage": 0,
+        }
+        return obs, info
+
+    def step(self, action: Any):
+        if self._sample is None:
+            raise RuntimeError("call reset() before step()")
+        if self._done:
+            raise RuntimeError("the episode has ended (terminated); call reset() before step()")
+        a = self._action_codec.decode(action)
+        rms_before = self._rms_now_m.copy()
+        treated = self.treated_sample(a)
+        rms_after = np.asarray(treated.band_rms(self._bands), dtype=float)
+        cost = self.maintenance.cost_eur(a, self._treated_length)
+        profile = treated.profile()
+        speed = float(self._speed_kmh)
+        result, summary, failure = self._run_passage(profile)
+        reward, terms = self._reward(cost["maintenance_cost_eur"], summary)
+        failed = summary is None
+
+        info: dict[str, Any] = dict(terms)
+        info.update(
+            {
+                "maintenance_cost_eur": cost["maintenance_cost_eur"],
+                "cost": cost,
+                "carbody_acceleration_max": math.nan if failed else float(summary["carbody_acceleration_max"]),
+                "unloading_ratio_max": math.nan if failed else float(summary["unloading_ratio_max"]),
+                "contact_lost": False if failed else bool(summary["contact_lost"]),
+                "summary": {} if failed else summary,
+                "speed_kmh": speed,
+                "band_rms_true_mm": 1e3 * rms_before,
+                "band_rms_true_after_mm": 1e3 * rms_after,
+                "action": [int(v) for v in a],
+                "scenario": self._scenario.to_dict(),
+                "passage": int(self._passage),
+                "solver_failed": bool(failed),
+                "failure_reason": failure,
+            }
+        )
+        if self.render_mode is not None:
+            self._last = {
+                "profile_before": self._sample.profile(),
+                "profile_after": profile,
+                "result": result,
+                "info": {k: v for k, v in info.items() if k != "summary"},
+            }
+
+        # advance the track to the next decision: treated bands restored, then one interval of growth
+        self._passage += 1
+        treated_mask = a != LEAVE
+        self._years_since = np.where(treated_mask, 0.0, self._years_since) + self.deterioration.interval_years
+        growth = self.deterioration.growth_factors(self._rates)
+        self._sample = treated.scaled({b: float(g) for b, g in zip(self._bands, growth, strict=True)})
+        self._rms_now_m = rms_after * growth
+        self._condition = self._condition * (rms_after / np.where(rms_before > 0, rms_before, 1.0)) * growth
+        terminated = bool(self._passage >= self._passages or failed)
+        if not terminated:
+            self._speed_kmh = self.scenario_generator.draw_speed(self._run_rng)
+        self._done = terminated
+        obs = self._observe()
+        return obs, float(reward), terminated, False, info
+
+    # ---------------------------------------------------------------------------------- render
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'ansi'")
+            return None
+        from tbi_env.envs import render as _render
+
+        if self.render_mode == "ansi":
+            return _render.render_ansi(self)
+        return _render.render_rgb(self)
+
+    def close(self) -> None:
+        self._last = None
+        self._closed = True
+
+    # ------------------------------------------------------------------------------- pickling
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_last"] = None  # render data only
+        return state
+
+
+def _plain(d: Mapping[str, Any]) -> dict[str, Any]:
+    """Summary values as plain python floats / bools / ints (JSON-able, comparable with ==)."""
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        if isinstance(v, (bool, np.bool_)):
+            out[k] = bool(v)
+        elif isinstance(v, (int, np.integer)):
+            out[k] = int(v)
+        elif isinstance(v, (float, np.floating)):
+            out[k] = float(v)
+        elif isinstance(v, np.ndarray):
+            out[k] = v.tolist()
+        else:
+            out[k] = v
+    return out
+
+
+__all__ = ["TrackMaintenanceEnv", "DEFAULT_BANDS", "REWARD_TERMS"]
