@@ -52,12 +52,14 @@ seeded generators, the phase of a line does not depend on the band; band samples
 Interpolation
 -------------
 :meth:`Profile.__call__` uses a cubic interpolating spline (``scipy.interpolate.make_interp_spline``,
-k = 3, not-a-knot), built once per Profile. For one cosine of wavelength λ sampled at dx the maximum
-interpolation error relative to its amplitude is about 0.9·(dx/λ)⁴·(2π)⁴/384·… in practice: 3.4e-1 at
-λ/dx = 2, 2.2e-2 at 4, 1.5e-3 at 8, 3.6e-5 at 20, 2.3e-6 at 40 (measured, interior points; see
-``docs/irregularity.md``). Because the spectra fall as Ω⁻⁴ the error on a whole sample is dominated by
-the few shortest lines: for german-low 0.1–30 m at dx = 0.05 m it is ~1e-4 of the RMS. Use
-:meth:`SpectralSample.evaluate` for the exact trigonometric sum.
+k = 3, not-a-knot ends), built once per Profile on first call. For one cosine of wavelength λ sampled
+at dx the maximum error relative to its amplitude is ≈ (2π dx/λ)⁴/384 away from the ends (measured:
+1.0 at λ/dx = 2 — the Nyquist line is not recoverable —, 2.8e-2 at 4, 1.1e-3 at 8, 4.5e-4 at 10,
+2.6e-5 at 20, 1.6e-6 at 40) and about ten times that within a few wavelengths of the ends. The
+spectra fall as Ω⁻⁴ (German) so the error of a whole sample is set by its shortest lines: for
+german-low 0.1–30 m at dx = 0.05 m the maximum error is ~1e-3 of the sample RMS (tested against
+:meth:`SpectralSample.evaluate`, the exact trigonometric sum). Choose dx ≤ λmin/10 when the shortest
+waves matter pointwise.
 
 Randomness comes only from the ``numpy.random.Generator`` passed in.
 """
@@ -698,11 +700,14 @@ def generate_bands(
 def band_rms(profile: Profile, bands) -> np.ndarray:
     """Measured RMS [m] of a Profile in each wavelength band (FFT band-pass of the samples).
 
-    The profile's samples (window only, uniform spacing required) are transformed with ``rfft``;
-    the RMS of band b is sqrt(mean(r_b²)) of the band-passed signal, computed by Parseval from the
-    bins with λmin ≤ λ < λmax. Wavelengths longer than the window are not resolved (a 240 m window
-    has bins at 240, 120, 80 … m), so long bands are only estimated; see
-    :meth:`SpectralSample.band_rms` for the exact per-band RMS of a generated sample.
+    The estimator sees only the profile's samples (as for a recorded track): the record of n points
+    (uniform spacing) is extended by its mirror image to a periodic, continuous signal of 2n − 2 points
+    (the even, DCT-I-type extension, so the record's ends cause no jump and no spurious short-wave
+    energy), transformed with ``rfft``, and the RMS of band b is sqrt(mean(r_b²)) of the band-passed
+    signal by Parseval over the bins with λmin ≤ λ < λmax. The bins are spaced 1/(2(n − 1)dx), so a
+    240 m record resolves the short bands well (german-low 1–5 m, 0.1–1 m: within ~1 % on average)
+    while bands with λ comparable to the record are only estimated (70–150 m: ~20 % low on average for
+    a 240 m record). :meth:`SpectralSample.band_rms` gives the exact per-band RMS of a generated sample.
 
     Returns
     -------
@@ -716,12 +721,12 @@ def band_rms(profile: Profile, bands) -> np.ndarray:
     dx = profile.dx
     if np.max(np.abs(np.diff(x) - dx)) > 1e-6 * dx:
         raise ValueError("band_rms needs an equally spaced profile (Profile.x)")
-    n = x.size
-    X = np.fft.rfft(profile.r, axis=-1)
+    r = np.concatenate([profile.r, profile.r[..., -2:0:-1]], axis=-1)  # (…, 2n − 2) even extension
+    n = r.shape[-1]
+    X = np.fft.rfft(r, axis=-1)
     w = np.full(X.shape[-1], 2.0)
     w[0] = 1.0
-    if n % 2 == 0:
-        w[-1] = 1.0
+    w[-1] = 1.0  # n is even: Nyquist bin
     p = w * np.abs(X) ** 2 / n**2  # (…, n_bins) [m²] contribution to mean(r²)
     f = np.fft.rfftfreq(n, dx)
     return np.sqrt(np.stack([p[..., _band_mask(f, b)].sum(axis=-1) for b in bl], axis=-1))
