@@ -4,7 +4,7 @@ import math
 
 import gymnasium as gym
 
-from .conftest import ENV_ID
+ENV_ID = "tbi_env/TrackMaintenance-v0"
 
 
 def test_env__reset_step_small_model():
