@@ -51,15 +51,16 @@ seeded generators, the phase of a line does not depend on the band; band samples
 
 Interpolation
 -------------
-:meth:`Profile.__call__` uses a cubic interpolating spline (``scipy.interpolate.make_interp_spline``,
-k = 3, not-a-knot ends), built once per Profile on first call. For one cosine of wavelength λ sampled
-at dx the maximum error relative to its amplitude is ≈ (2π dx/λ)⁴/384 away from the ends (measured:
-1.0 at λ/dx = 2 — the Nyquist line is not recoverable —, 2.8e-2 at 4, 1.1e-3 at 8, 4.5e-4 at 10,
-2.6e-5 at 20, 1.6e-6 at 40) and about ten times that within a few wavelengths of the ends. The
-spectra fall as Ω⁻⁴ (German) so the error of a whole sample is set by its shortest lines: for
-german-low 0.1–30 m at dx = 0.05 m the maximum error is ~1e-3 of the sample RMS (tested against
-:meth:`SpectralSample.evaluate`, the exact trigonometric sum). Choose dx ≤ λmin/10 when the shortest
-waves matter pointwise.
+:meth:`Profile.__call__` uses the cubic interpolating spline with not-a-knot ends
+(``scipy.interpolate.CubicSpline``, identical to ``make_interp_spline(k=3)``), built once per
+Profile on first call and evaluated on the uniform grid by a compiled loop (~10 ns per point).
+For one cosine of wavelength λ sampled at dx the maximum error relative to its amplitude is
+≈ (2π dx/λ)⁴/384 away from the ends. Measured: 1.0 at λ/dx = 2 (the Nyquist line is not
+recoverable), 2.8e-2 at 4, 1.1e-3 at 8, 4.5e-4 at 10, 2.6e-5 at 20, 1.6e-6 at 40; about ten times
+that within a few wavelengths of the ends. The spectra fall as Ω⁻⁴ (German), so the error of a
+whole sample is set by its shortest lines: for german-low 0.1–30 m at dx = 0.05 m the maximum
+error is ~1e-3 of the sample RMS (tested against :meth:`SpectralSample.evaluate`, the exact
+trigonometric sum). Choose dx ≤ λmin/10 when the shortest waves matter pointwise.
 
 Randomness comes only from the ``numpy.random.Generator`` passed in.
 """
@@ -73,7 +74,7 @@ from functools import cached_property
 
 import numpy as np
 from numba import njit
-from scipy.interpolate import make_interp_spline
+from scipy.interpolate import CubicSpline
 
 from tbi_env.physics.spectra import (
     FRASpectrum,
@@ -138,6 +139,24 @@ def _fill_lines(turns, kidx, coef, t_hi, t_lo, out):  # pragma: no cover - compi
             e = (s - q) * (6.283185307179586 / 4294967296.0)
             z = t_hi[q >> 16] * t_lo[q & 65535] * complex(1.0 - 0.5 * e * e, e)
             out[i, kidx[j]] = coef[j] * z
+
+
+@njit(cache=True)
+def _eval_cubic_uniform(xq, x, h, c, out):  # pragma: no cover - compiled
+    """Piecewise cubic on a uniform grid: out = ((c0 t + c1) t + c2) t + c3, t = xq − x[i].
+
+    xq (m,) [m]; x (n,) knots [m], spacing h; c (4, n − 1) PPoly coefficients; out (m,).
+    """
+    n1 = x.size - 2
+    x0 = x[0]
+    for j in range(xq.size):
+        i = int(math.floor((xq[j] - x0) / h))
+        if i < 0:
+            i = 0
+        elif i > n1:
+            i = n1
+        t = xq[j] - x[i]
+        out[j] = ((c[0, i] * t + c[1, i]) * t + c[2, i]) * t + c[3, i]
 
 
 # --------------------------------------------------------------------------------------------
@@ -292,8 +311,14 @@ class Profile:
         return np.sqrt(np.mean(self.r**2, axis=-1))
 
     @cached_property
-    def _spline(self):
-        return make_interp_spline(self.x, self.r, k=3, axis=-1)
+    def _spline(self) -> CubicSpline:
+        # not-a-knot cubic interpolant (the same as make_interp_spline(k=3)); coefficients (4, n-1[, size])
+        return CubicSpline(self.x, self.r, axis=-1, bc_type="not-a-knot")
+
+    @cached_property
+    def _uniform(self) -> bool:
+        d = np.diff(self.x)
+        return bool(np.max(np.abs(d - self.dx)) <= 1e-9 * self.dx)
 
     def __call__(self, x):
         """Irregularity [m] at arbitrary positions ``x`` [m] (cubic spline), vectorised.
@@ -309,7 +334,13 @@ class Profile:
             raise ValueError(
                 f"x must lie in the profile's range [{lo:g}, {hi:g}] m, got {np.ravel(bad)[:3]!r}"
             )
-        out = self._spline(np.clip(xq, lo, hi))
+        xq = np.clip(xq, lo, hi)
+        if self.r.ndim == 1 and self._uniform:  # fast path: one compiled loop, ~10 ns per point
+            out = np.empty(xq.size)
+            _eval_cubic_uniform(xq.ravel(), self.x, self.dx, self._spline.c, out)
+            out = out.reshape(xq.shape)
+        else:
+            out = self._spline(xq)
         return float(out) if out.ndim == 0 else out
 
 

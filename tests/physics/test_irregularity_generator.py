@@ -279,6 +279,20 @@ def test_profile_call__cubic_interpolation_error_bound(band):
     assert err < (2e-3 if band[0] == 0.1 else 2e-5) * rms  # docstring: ~1e-3 (0.1 m) and ~5e-6 (0.5 m)
 
 
+def test_profile_call__fast_path_equals_scipy_spline_and_nonuniform_fallback():
+    from scipy.interpolate import make_interp_spline
+
+    p = generate(S, band=(0.1, 30.0), rng=rng(18), **KW)
+    xq = rng(2).uniform(0.0, 240.0, 2000)
+    ref = make_interp_spline(p.x, p.r, k=3)(xq)
+    np.testing.assert_allclose(p(xq), ref, rtol=0, atol=1e-12 * np.abs(p.r).max())
+    x = np.cumsum(rng(3).uniform(0.5, 1.5, 50))  # non-uniform positions: generic spline path
+    q = Profile(x=x, r=np.sin(x))
+    np.testing.assert_allclose(
+        q(x[5:10] + 0.1), make_interp_spline(x, np.sin(x), k=3)(x[5:10] + 0.1), rtol=1e-12
+    )
+
+
 def test_profile_call__vectorised_shapes_and_range():
     p = generate(S, band=(1.0, 30.0), rng=rng(17), **KW)
     assert isinstance(p(12.3), float)
