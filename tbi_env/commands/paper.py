@@ -1,0 +1,155 @@
+"""``tbi paper table1|sweep|resonance|jump|fig1|fig2|fig3``: the paper's numerical example, one command
+each. Every command writes PNG figure(s) and a markdown table into ``--out DIR``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+
+def _dt(text: str) -> float | str:
+    if text == "auto":
+        return "auto"
+    try:
+        value = float(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"--dt: expected seconds or 'auto', got {text!r}") from exc
+    if not value > 0.0:
+        raise argparse.ArgumentTypeError(f"--dt: must be > 0 s, got {text!r}")
+    return value
+
+
+def _common(p: argparse.ArgumentParser, default_out: str) -> None:
+    p.add_argument("--out", type=Path, default=Path(default_out), help=f"output folder (default {default_out})")
+    p.add_argument("--seed", type=int, default=1, help="irregularity seed; all intervals share its phases (default 1)")
+    p.add_argument("--dt", type=_dt, default=0.001, help="time step [s] or 'auto' (default 0.001, as the paper)")
+    p.add_argument("--model", default=None, help="model name or TOML file (default: the paper model)")
+    p.add_argument("--spectrum", default="german-low", help="irregularity spectrum (default german-low)")
+    p.add_argument("--quick", action="store_true", help="reduced run (fewer speeds) for a fast look")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+
+
+def _opts(args, **extra):
+    from tbi_env.paper._common import RunOptions
+
+    return RunOptions(
+        seed=args.seed,
+        dt=args.dt,
+        model=args.model,
+        spectrum=args.spectrum,
+        show_progress=not args.no_progress,
+        **extra,
+    )
+
+
+def _report(paths) -> None:
+    def walk(obj):
+        if isinstance(obj, dict):
+            for v in obj.values():
+                yield from walk(v)
+        elif isinstance(obj, (list, tuple)):
+            for v in obj:
+                yield from walk(v)
+        elif isinstance(obj, Path):
+            yield obj
+
+    for p in walk(paths):
+        print(f"wrote {p}")
+
+
+def _table1(args) -> int:
+    from tbi_env.paper import table1
+    from tbi_env.paper._common import TABLE1_SPEEDS_KMH, parse_speeds
+
+    speeds = parse_speeds(args.speeds, TABLE1_SPEEDS_KMH)
+    paths = table1.run(args.out, _opts(args, contact_loss=not args.no_contact_loss), speeds=speeds, n_seeds=args.n_seeds)
+    print(paths["markdown"].read_text())
+    _report(paths)
+    return 0
+
+
+def _sweep(args) -> int:
+    from tbi_env.paper import sweep
+    from tbi_env.paper._common import SWEEP_SPEEDS_KMH, parse_speeds
+
+    default = (200.0, 250.0, 300.0, 350.0, 400.0) if args.quick else SWEEP_SPEEDS_KMH
+    speeds = parse_speeds(args.speeds, default)
+    paths = sweep.run(args.out, _opts(args, contact_loss=not args.no_contact_loss), speeds=speeds)
+    _report(paths)
+    return 0
+
+
+def _resonance(args) -> int:
+    from tbi_env.paper import resonance
+
+    band = tuple(args.band) if args.band else None
+    paths = resonance.run(args.out, _opts(args), speed_kmh=args.speed, band=band)
+    print(paths["markdown"].read_text())
+    _report(paths)
+    return 0
+
+
+def _jump(args) -> int:
+    from tbi_env.paper import jump
+
+    paths = jump.run(args.out, _opts(args), speed_kmh=args.speed, band=tuple(args.band))
+    print(paths["markdown"].read_text())
+    _report(paths)
+    return 0
+
+
+def _irregularity_figure(n: int):
+    def func(args) -> int:
+        try:
+            from tbi_env.plotting.irregularity import paper_figure
+        except ModuleNotFoundError:
+            print("tbi paper fig1|fig2|fig3: tbi_env.plotting.irregularity is not available", file=sys.stderr)
+            return 1
+        args.out.mkdir(parents=True, exist_ok=True)
+        path = args.out / f"fig{n}.png"
+        paper_figure(n, path, seed=args.seed)
+        print(f"wrote {path}")
+        return 0
+
+    return func
+
+
+def add_parser(subparsers) -> None:
+    """Add ``tbi paper …``."""
+    p = subparsers.add_parser("paper", help="reproduce the paper's numerical example (tables and figures)")
+    sub = p.add_subparsers(dest="paper_command", metavar="RESULT")
+    p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
+
+    t = sub.add_parser("table1", help="Table 1: 250/300 km/h, WIs 0.1–150 … 90–150 m and Smooth")
+    _common(t, "paper-out/table1")
+    t.add_argument("--speeds", default=None, help="speeds [km/h], '250,300' or 'start:stop:step' (default 250,300)")
+    t.add_argument("--n-seeds", type=int, default=1, help="seeds averaged (mean and range; default 1 as the paper)")
+    t.add_argument("--no-contact-loss", action="store_true", help="linear contact spring (tension allowed)")
+    t.set_defaults(func=_table1)
+
+    s = sub.add_parser("sweep", help="Figs. 9–12: max responses over 200–400 km/h per wavelength interval")
+    _common(s, "paper-out/sweep")
+    s.add_argument("--speeds", default=None, help="speeds [km/h] (default 200:400:10; --quick 200:400:50)")
+    s.add_argument("--no-contact-loss", action="store_true", help="linear contact spring (tension allowed)")
+    s.set_defaults(func=_sweep)
+
+    r = sub.add_parser("resonance", help="Figs. 7–8: mid-span and rail-minus-bridge displacement near resonance")
+    _common(r, "paper-out/resonance")
+    r.add_argument("--speed", type=float, default=390.0, help="train speed [km/h] (default 390)")
+    r.add_argument("--band", type=float, nargs=2, default=None, metavar=("LMIN", "LMAX"),
+                   help="WI [m] (default: smooth rail, the periodic axle-load excitation of Figs. 7-8)")
+    r.set_defaults(func=_resonance)
+
+    j = sub.add_parser("jump", help="Fig. 13: contact force at 325 km/h with and without loss of contact")
+    _common(j, "paper-out/jump")
+    j.add_argument("--speed", type=float, default=325.0, help="train speed [km/h] (default 325)")
+    j.add_argument("--band", type=float, nargs=2, default=(0.1, 30.0), metavar=("LMIN", "LMAX"), help="WI [m]")
+    j.set_defaults(func=_jump)
+
+    for n, what in ((1, "irregularity with WI 0.1–150 m and the sum of sub-intervals"),
+                    (2, "irregularity with WI 0.1–30 m"), (3, "PSD of generated samples vs theory")):
+        f = sub.add_parser(f"fig{n}", help=f"Fig. {n}: {what}")
+        f.add_argument("--out", type=Path, default=Path("paper-out/irregularity"), help="output folder")
+        f.add_argument("--seed", type=int, default=1, help="irregularity seed (default 1)")
+        f.set_defaults(func=_irregularity_figure(n))

@@ -1,0 +1,206 @@
+"""Shared helpers of the paper reproduction: case definitions, the paper's published numbers,
+running a set of passages with a progress bar, markdown tables and figure output.
+
+Units: SI inside; km/h, mm, kN only in tables and figure labels.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+# Wavelength intervals of the paper [m]; ``None`` is the smooth rail.
+Band = tuple[float, float] | None
+
+TABLE1_BANDS: tuple[Band, ...] = ((0.1, 150.0), (0.1, 30.0), (30.0, 60.0), (60.0, 90.0), (90.0, 150.0), None)
+TABLE1_SPEEDS_KMH: tuple[float, ...] = (250.0, 300.0)
+SWEEP_BANDS: tuple[Band, ...] = ((0.1, 30.0), (0.1, 1.0), (1.0, 5.0), (5.0, 12.0), (12.0, 20.0), (20.0, 30.0), None)
+SWEEP_SPEEDS_KMH: tuple[float, ...] = tuple(float(v) for v in range(200, 401, 10))
+
+# Paper Table 1 (maximum responses): {band: {speed_kmh: (bridge_disp_mm, bridge_acc, carbody_acc, contact_N)}}
+PAPER_TABLE1: dict[Band, dict[float, tuple[float, float, float, float]]] = {
+    (0.1, 150.0): {250.0: (1.02, 0.868, 0.201, 261921.0), 300.0: (1.11, 1.284, 0.233, 281470.0)},
+    (0.1, 30.0): {250.0: (1.01, 0.867, 0.180, 260274.0), 300.0: (1.10, 1.281, 0.183, 279084.0)},
+    (30.0, 60.0): {250.0: (1.01, 0.157, 0.101, 142997.0), 300.0: (1.09, 0.230, 0.113, 144781.0)},
+    (60.0, 90.0): {250.0: (1.02, 0.155, 0.110, 140395.0), 300.0: (1.09, 0.225, 0.111, 141280.0)},
+    (90.0, 150.0): {250.0: (1.01, 0.153, 0.060, 139622.0), 300.0: (1.08, 0.226, 0.078, 140344.0)},
+    None: {250.0: (1.01, 0.154, 0.018, 138823.0), 300.0: (1.08, 0.225, 0.021, 140261.0)},
+}
+
+# The summary keys of the four Table 1 columns, with the factor to table units and the label.
+TABLE1_COLUMNS: tuple[tuple[str, float, str], ...] = (
+    ("bridge_displacement_max", 1e3, "Bridge displacement (mm)"),
+    ("bridge_acceleration_max", 1.0, "Bridge acceleration (m/s²)"),
+    ("carbody_acceleration_max", 1.0, "Car body acceleration (m/s²)"),
+    ("contact_force_max", 1.0, "Contact force (N)"),
+)
+
+# Figs. 9–12 of the paper: summary key, factor, y label, figure number.
+SWEEP_FIGURES: tuple[tuple[str, float, str, int], ...] = (
+    ("bridge_acceleration_max", 1.0, "max bridge mid-span acceleration [m/s²]", 9),
+    ("rail_acceleration_max", 1.0, "max rail acceleration at mid-span [m/s²]", 10),
+    ("carbody_acceleration_max", 1.0, "max car body acceleration [m/s²]", 11),
+    ("contact_force_max", 1e-3, "max contact force [kN]", 12),
+)
+
+
+def band_label(band: Band) -> str:
+    """'0.1–30 m' or 'Smooth'."""
+    if band is None:
+        return "Smooth"
+    lo, hi = band
+    return f"{lo:g}–{hi:g} m"
+
+
+def parse_speeds(text: str | Sequence[float] | None, default: Sequence[float]) -> tuple[float, ...]:
+    """Speeds [km/h] from ``"200:400:10"`` (inclusive range), ``"250,300"`` or a sequence."""
+    if text is None:
+        return tuple(float(v) for v in default)
+    if not isinstance(text, str):
+        vals = tuple(float(v) for v in text)
+    elif ":" in text:
+        parts = [float(p) for p in text.split(":")]
+        if len(parts) != 3 or parts[2] <= 0 or parts[1] < parts[0]:
+            raise ValueError(f"speeds: expected 'start:stop:step' with step > 0 and stop >= start, got {text!r}")
+        n = int(math.floor((parts[1] - parts[0]) / parts[2] + 1e-9)) + 1
+        vals = tuple(parts[0] + i * parts[2] for i in range(n))
+    else:
+        vals = tuple(float(p) for p in text.replace(" ", "").split(",") if p)
+    if not vals or any(not math.isfinite(v) or v <= 0.0 for v in vals):
+        raise ValueError(f"speeds: expected positive km/h values, got {text!r}")
+    return vals
+
+
+def progress(iterable: Iterable, *, total: int | None = None, desc: str = "", enabled: bool = True):
+    """A tqdm progress bar on stderr (plain iteration when disabled)."""
+    if not enabled:
+        return iterable
+    from tqdm.auto import tqdm
+
+    return tqdm(iterable, total=total, desc=desc, unit="run", leave=False)
+
+
+@dataclass(frozen=True, kw_only=True)
+class RunOptions:
+    """Options shared by the paper commands.
+
+    Attributes
+    ----------
+    seed : seed of the irregularity phase series (one series shared by every wavelength interval).
+    dt : time step [s] or ``"auto"``; ``None`` = solver default. The paper used 0.001 s.
+    model : model name / TOML path / ModelConfig; ``None`` = the paper model.
+    spectrum : irregularity spectrum name (the paper: German low interference).
+    contact_loss : loss of contact (wheel jump) on.
+    show_progress : tqdm progress bars.
+    """
+
+    seed: int = 1
+    dt: float | str | None = 0.001
+    model: Any = None
+    spectrum: str = "german-low"
+    contact_loss: bool = True
+    show_progress: bool = True
+
+
+def simulate_case(speed_kmh: float, band: Band, opts: RunOptions, **overrides: Any):
+    """One passage of the paper model: ``tbi_env.simulate`` with the shared options."""
+    import tbi_env
+
+    kw: dict[str, Any] = {
+        "speed_kmh": float(speed_kmh),
+        "band": band,
+        "seed": opts.seed,
+        "spectrum": opts.spectrum,
+        "contact_loss": opts.contact_loss,
+    }
+    if opts.dt is not None:
+        kw["dt"] = opts.dt
+    if opts.model is not None:
+        kw["model"] = opts.model
+    kw.update(overrides)
+    return tbi_env.simulate(**kw)
+
+
+def run_grid(
+    speeds: Sequence[float], bands: Sequence[Band], opts: RunOptions, desc: str
+) -> dict[tuple[float, Band], dict[str, Any]]:
+    """Summaries of every (speed, band) passage: ``{(speed_kmh, band): summary}``."""
+    cases = [(v, b) for b in bands for v in speeds]
+    out: dict[tuple[float, Band], dict[str, Any]] = {}
+    for v, b in progress(cases, total=len(cases), desc=desc, enabled=opts.show_progress):
+        out[(v, b)] = simulate_case(v, b, opts).summary()
+    return out
+
+
+def markdown_table(headers: Sequence[str], rows: Sequence[Sequence[Any]], align: str | None = None) -> str:
+    """A GitHub markdown table; ``align`` is one of 'l'/'r' per column (default: first left, rest right)."""
+    align = align or ("l" + "r" * (len(headers) - 1))
+    sep = ["---" if a == "l" else "---:" for a in align]
+    lines = ["| " + " | ".join(str(h) for h in headers) + " |", "| " + " | ".join(sep) + " |"]
+    lines += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
+    return "\n".join(lines) + "\n"
+
+
+def fmt(value: float, digits: int = 3) -> str:
+    """Compact number for a table: 3 significant digits for small values, integers for large."""
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "—"
+    if abs(value) >= 1000:
+        return f"{value:,.0f}"
+    return f"{value:.{digits}g}" if abs(value) < 1 else f"{value:.{digits}g}"
+
+
+def new_figure(nrows: int = 1, ncols: int = 1, *, width: float = 7.0, height: float = 4.0):
+    """A matplotlib figure on the Agg backend (no display needed)."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(nrows, ncols, figsize=(width, height), squeeze=False, constrained_layout=True)
+    return fig, axes
+
+
+def save_figure(fig, path: Path, dpi: int = 110) -> Path:
+    """Write a PNG and close the figure."""
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return path
+
+
+def write_text(path: Path, text: str) -> Path:
+    """Write a UTF-8 text file, creating the folder."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def band_colors(bands: Sequence[Band]) -> dict[Band, Any]:
+    """Stable colours per wavelength interval (smooth rail in black)."""
+    import matplotlib
+
+    cmap = matplotlib.colormaps["tab10"]
+    colors: dict[Band, Any] = {}
+    i = 0
+    for b in bands:
+        if b is None:
+            colors[b] = "k"
+        else:
+            colors[b] = cmap(i % 10)
+            i += 1
+    return colors
+
+
+def finite_max(values: Iterable[float]) -> float:
+    arr = np.asarray(list(values), dtype=float)
+    return float(np.nanmax(arr)) if arr.size else float("nan")

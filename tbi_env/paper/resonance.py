@@ -1,0 +1,58 @@
+"""Figs. 7–8 of the paper: time histories near the resonance speed — bridge mid-span vertical
+displacement of every span (Fig. 7) and the vertical displacement of the rail relative to the bridge at
+mid-span (Fig. 8). Default: smooth rail (the periodic axle-load excitation), 390 km/h.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from tbi_env.paper._common import Band, RunOptions, band_label, markdown_table, new_figure, save_figure, simulate_case, write_text
+from tbi_env.paper._histories import history
+
+
+def run(out_dir: Path, opts: RunOptions, *, speed_kmh: float = 390.0, band: Band = None) -> dict[str, Path]:
+    """Run one passage and write ``fig07_bridge_displacement.png``, ``fig08_rail_minus_bridge.png`` and
+    ``resonance.md`` (per-span maxima and the growth of the mid-span response car after car)."""
+    out_dir = Path(out_dir)
+    res = simulate_case(speed_kmh, band, opts)
+    t = history(res, "time")  # (n_steps,) [s]
+    disp = np.atleast_2d(history(res, "bridge_displacement").T).T  # (n_steps, n_spans) [m]
+    rel = np.atleast_2d(history(res, "rail_minus_bridge").T).T  # (n_steps, n_spans) [m]
+    n_spans = disp.shape[1]
+    title = f"{speed_kmh:g} km/h, {band_label(band)}"
+
+    fig, axes = new_figure(width=7.5, height=3.8)
+    ax = axes[0][0]
+    for k in range(n_spans):
+        ax.plot(t, disp[:, k] * 1e3, lw=0.9, label=f"span {k + 1}")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("mid-span displacement [mm]")
+    ax.set_title(f"Fig. 7 — bridge mid-span vertical displacement ({title})", fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, ncol=3)
+    p7 = save_figure(fig, out_dir / "fig07_bridge_displacement.png")
+
+    fig, axes = new_figure(width=7.5, height=3.8)
+    ax = axes[0][0]
+    for k in range(n_spans):
+        ax.plot(t, rel[:, k] * 1e3, lw=0.9, label=f"span {k + 1}")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("rail − bridge at mid-span [mm]")
+    ax.set_title(f"Fig. 8 — rail displacement relative to the bridge ({title})", fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, ncol=3)
+    p8 = save_figure(fig, out_dir / "fig08_rail_minus_bridge.png")
+
+    rows = [
+        [k + 1, f"{np.abs(disp[:, k]).max() * 1e3:.3f}", f"{-disp[:, k].min() * 1e3:.3f}", f"{np.abs(rel[:, k]).max() * 1e3:.4f}"]
+        for k in range(n_spans)
+    ]
+    md = f"## Figs. 7–8 — near resonance, {title}\n\n" + markdown_table(
+        ["span", "max |disp| [mm]", "max downward disp [mm]", "max |rail − bridge| [mm]"], rows
+    )
+    s = res.summary()
+    md += f"\nSummary: bridge displacement max {s['bridge_displacement_max'] * 1e3:.3f} mm, bridge acceleration max {s['bridge_acceleration_max']:.3f} m/s².\n"
+    return {"markdown": write_text(out_dir / "resonance.md", md), "fig7": p7, "fig8": p8}
