@@ -102,8 +102,11 @@ def _yaml_safe(obj):
         return {str(k): _yaml_safe(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
         return [_yaml_safe(v) for v in obj]
-    if isinstance(obj, (str, int, float, bool)) or obj is None:
+    if isinstance(obj, bool) or obj is None:
         return obj
+    for t in (int, float, str):  # plain types (also for subclasses such as torch's version string)
+        if isinstance(obj, t):
+            return t(obj)
     return str(obj)
 
 

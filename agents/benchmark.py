@@ -200,7 +200,7 @@ def plot_returns(records: Sequence[EpisodeRecord], summaries: Sequence[PolicySum
     fig, ax = plt.subplots(figsize=(7.5, 0.55 * len(names) + 1.6), dpi=110)
     data = [np.array([r.episode_return for r in by[n].values()]) for n in names]
     y = np.arange(len(names))[::-1]
-    ax.boxplot(data, positions=y, vert=False, widths=0.5, showfliers=False,
+    ax.boxplot(data, positions=y, orientation="horizontal", widths=0.5, showfliers=False,
                medianprops={"color": "0.3"}, boxprops={"color": "0.55"}, whiskerprops={"color": "0.55"},
                capprops={"color": "0.55"})
     jit = np.random.default_rng(0)

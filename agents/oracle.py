@@ -24,8 +24,9 @@ hours per scenario. The oracle uses the **linearity of the contact-preserving sy
    best candidate so far, best bound first, until no remaining bound can win. The result is then *proven*
    optimal over all ``3**n`` actions (``proven=True``); if the cap ``max_full_solves`` is hit it is the best
    found (``proven=False``).
-4. **Verification.** The chosen action is re-solved with the full nonlinear solver, and the
-   superposition error (linear prediction vs full solve) of its reward is recorded. The benchmark then
+4. **Verification.** The chosen action is re-solved with the full nonlinear solver on exactly the profile
+   ``env.step`` builds (``treated_sample(action).profile()``), and the superposition error (linear
+   prediction vs full solve) of its reward is recorded. The benchmark then
    runs the chosen action through the real ``env.step`` like every other policy.
 
 The per-scenario result is cached on disk (JSON per scenario) when ``cache_dir`` is given.
@@ -315,9 +316,8 @@ def oracle_search(env, *, max_full_solves: int = 64, log=None) -> OracleResult:
     for i in np.flatnonzero(lost):
         ub[i] = reward_of(0.0, 1.0, 0.0, True, actions[i])
 
-    def profile_of(a):
-        ps = [u.band_component(b, int(m)) for b, m in enumerate(a)]
-        return _profile_like(ps[0], np.sum([p.r for p in ps], axis=0))
+    def profile_of(a):  # exactly the profile env.step builds (one synthesis of the treated sample)
+        return u.treated_sample(np.asarray(a, dtype=np.int64)).profile()
 
     sel = select_best(lin, lost, ub, lambda i: _full_solve_reward(env, profile_of(actions[i]), actions[i])[0],
                       max_full_solves=max_full_solves)

@@ -37,3 +37,28 @@ def make_obs():
 @pytest.fixture
 def bands():
     return BANDS
+
+
+#: a fast env configuration for the tests: the small model, three bands from 1 m (coarse time step)
+FAST_ENV = {"model": "small", "bands": [[1.0, 5.0], [5.0, 12.0], [12.0, 30.0]], "sample_dx_m": 0.1}
+#: two bands, for the oracle against brute force over all 9 actions
+TWO_BAND_ENV = {"model": "small", "bands": [[0.5, 5.0], [5.0, 30.0]], "sample_dx_m": 0.1}
+
+
+@pytest.fixture
+def fast_env_kwargs():
+    return dict(FAST_ENV)
+
+
+@pytest.fixture
+def two_band_env_kwargs():
+    return dict(TWO_BAND_ENV)
+
+
+@pytest.fixture(autouse=True)
+def _quiet_under_resolved():
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*under-resolves.*")
+        yield
