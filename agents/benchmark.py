@@ -302,9 +302,14 @@ def build_policies(
                                                          name="threshold-tuned")
             info["grid_search"] = res.to_json() | {"table": f"{len(res.table)} rows (see grid_search json)"}
         elif n == "oracle":
+            import tempfile
+
             from agents.oracle import OraclePolicy
 
-            policies[n] = OraclePolicy(cache_dir=None if cache is None else cache / f"oracle_{key}")
+            # always a result folder (a fresh temporary one without the cache), so the oracle's statistics
+            # (proof, superposition error, solves) can be read back after the parallel evaluation
+            odir = Path(tempfile.mkdtemp(prefix="tbi-oracle-")) if cache is None else cache / f"oracle_{key}"
+            policies[n] = OraclePolicy(cache_dir=odir)
         else:
             raise ValueError(f"unknown policy {n!r}; choose from {DEFAULT_POLICIES} (PPO models via --ppo PATH)")
     for p in ppo_paths:
@@ -317,6 +322,31 @@ def build_policies(
         pol.name = name
         policies[name] = pol
     return policies, info
+
+
+def oracle_statistics(oracle, split: str, scenarios: Sequence[int]) -> dict[str, Any]:
+    """Aggregate the oracle's per-scenario results (read from its result folder)."""
+    from agents.oracle import OracleResult
+
+    rows = []
+    for k in scenarios:
+        hits = sorted(Path(oracle.cache_dir).glob(f"{split}_{int(k)}_v*_p0.json"))
+        if hits:
+            rows.append(OracleResult.from_json(json.loads(hits[-1].read_text())))
+    if not rows:
+        return {"n": 0}
+    return {
+        "n": len(rows),
+        "n_proven": int(sum(r.proven for r in rows)),
+        "n_candidates": int(rows[0].n_candidates),
+        "linear_solves_per_scenario": float(np.mean([r.n_linear_solves for r in rows])),
+        "full_solves_mean": float(np.mean([r.n_full_solves for r in rows])),
+        "full_solves_max": int(max(r.n_full_solves for r in rows)),
+        "scenarios_with_contact_losing_candidates": int(sum(r.n_contact_lost > 0 for r in rows)),
+        "superposition_error_max": float(np.nanmax([r.superposition_error for r in rows])) if any(np.isfinite(r.superposition_error) for r in rows) else float("nan"),
+        "n_fallback": int(sum(r.n_linear_solves == 0 for r in rows)),
+        "wall_time_s_mean": float(np.mean([r.wall_time_s for r in rows])),
+    }
 
 
 def run_benchmark(
@@ -355,6 +385,12 @@ def run_benchmark(
                                 progress=progress)
     summaries = summarize_records(records, seed=seed)
     table = format_table(summaries, limits=limits)
+    if "oracle" in pols:
+        info["oracle"] = oracle_statistics(pols["oracle"], split, scenarios)
+        o = info["oracle"]
+        log(f"oracle: proven optimal on {o['n_proven']}/{o['n']} scenarios over {o['n_candidates']} actions each; "
+            f"{o['linear_solves_per_scenario']:.0f} linear + {o['full_solves_mean']:.1f} full solves per scenario "
+            f"(mean); superposition error of the chosen action's reward <= {o['superposition_error_max']:.1e}")
     write_csv(records, out / "episodes.csv")
     (out / "table.md").write_text(table + "\n")
     if plot:

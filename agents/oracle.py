@@ -270,16 +270,49 @@ class OracleResult:
         return OracleResult(**d)
 
 
-def _full_solve_reward(env, comps_sum, action) -> tuple[float, dict]:
+_SOLVER_ERRORS = (FloatingPointError, ArithmeticError, np.linalg.LinAlgError)
+
+
+def _solver_errors():
+    from tbi_env.physics.errors import DivergenceError
+
+    return (DivergenceError, *_SOLVER_ERRORS)
+
+
+def _full_solve_reward(env, profile, action) -> tuple[float, dict | None]:
+    """Reward of ``action`` from the full solve of ``profile``; a solver failure scores as in ``env.step``."""
     from tbi_env import simulate
 
     u = env.unwrapped
     kw = dict(u.passage_kwargs())
-    kw["contact_loss"] = True
-    res = simulate(**kw, irregularity=comps_sum)
-    summary = res.summary()
-    r, terms = u.reward_from_summary(summary, np.asarray(action, dtype=np.int64))
+    a = np.asarray(action, dtype=np.int64)
+    try:
+        summary = simulate(**kw, irregularity=profile).summary()
+    except _solver_errors():
+        summary = None
+    r, _ = u.reward_from_summary(summary, a)
     return float(r), summary
+
+
+def _fallback_search(env, t0, reason: str) -> OracleResult:
+    """When a linear solve fails: the best of a small candidate set by full solves (not proven)."""
+    u = env.unwrapped
+    nb = int(u.n_bands)
+    cands = [np.zeros(nb, dtype=np.int64)]
+    for b in range(nb):
+        for m in (1, 2):
+            a = np.zeros(nb, dtype=np.int64)
+            a[b] = m
+            cands.append(a)
+    best = None
+    for a in cands:
+        r, _ = _full_solve_reward(env, u.treated_sample(a).profile(), a)
+        if best is None or r > best[1]:
+            best = (tuple(int(x) for x in a), r)
+    return OracleResult(action=best[0], reward=best[1], predicted_reward=float("nan"), superposition_error=float("nan"),
+                        proven=False, n_candidates=len(cands), n_linear_solves=0, n_full_solves=len(cands),
+                        n_contact_lost=0, wall_time_s=time.perf_counter() - t0,
+                        runner_up={"fallback": reason})
 
 
 def oracle_search(env, *, max_full_solves: int = 64, log=None) -> OracleResult:
@@ -296,7 +329,10 @@ def oracle_search(env, *, max_full_solves: int = 64, log=None) -> OracleResult:
         raise ValueError(f"max_full_solves must be >= 0, got {max_full_solves}")
     t0 = time.perf_counter()
     u = env.unwrapped
-    br = band_responses(env)
+    try:
+        br = band_responses(env)
+    except _solver_errors() as exc:  # a linear solve failed: no superposition for this scenario
+        return _fallback_search(env, t0, f"{type(exc).__name__}: {exc}")
     scr = screen_actions(br)
     actions = scr["actions"]
     n_a = actions.shape[0]
@@ -459,3 +495,97 @@ class OraclePolicy:
                 raise ValueError("OraclePolicy serves one env at a time (observe_env per env)")
             return self._action[None, :].copy(), state
         return self._action.copy(), state
+
+
+# --------------------------------------------------------------------------------------------------
+# How exact is the superposition? ``python -m agents.oracle --check``
+# --------------------------------------------------------------------------------------------------
+def superposition_check(env_kwargs=None, *, scenarios=range(3), n_actions: int = 8, split: str = "validation",
+                        seed: int = 0) -> dict[str, Any]:
+    """Superposed vs fully solved responses for random actions on a few scenarios.
+
+    For each scenario: the band responses, then ``n_actions`` random actions (plus do-nothing): the
+    superposed summary against (a) a linear solve of the treated profile (``contact_loss=False``: measures
+    the rounding of the superposition itself) and (b) the env's full solve (``contact_loss=True``: equal
+    where contact is kept). Returns the largest relative errors of the reward-relevant values and of the
+    reward, split by whether contact is kept.
+    """
+    from agents.evaluation import make_eval_env
+    from tbi_env import simulate
+
+    env = make_eval_env(env_kwargs)
+    rng = np.random.default_rng(seed)
+    keys = ("carbody_acceleration_max", "unloading_ratio_max", "contact_force_min")
+    err_lin = dict.fromkeys(keys, 0.0)
+    err_full_kept = dict.fromkeys(keys, 0.0)
+    rew_kept, rew_lost = 0.0, []
+    n_kept = n_lost = 0
+    t0 = time.perf_counter()
+    try:
+        u = env.unwrapped
+        for k in scenarios:
+            env.reset(options={"scenario": int(k), "split": split})
+            br = band_responses(env)
+            acts = np.vstack([np.zeros(u.n_bands, dtype=np.int64), rng.integers(0, 3, size=(n_actions, u.n_bands))])
+            kw = _passage_kwargs(env)
+            for a in acts:
+                s_sup = superposed_summary(br, a)
+                prof = u.treated_sample(a).profile()
+                s_lin = simulate(**kw, irregularity=prof, contact_loss=False).summary()
+                s_full = simulate(**kw, irregularity=prof, contact_loss=True).summary()
+                for key in keys:
+                    den = max(abs(s_lin[key]), 1e-12)
+                    err_lin[key] = max(err_lin[key], abs(s_sup[key] - s_lin[key]) / den)
+                r_sup = u.reward_from_summary(s_sup, a)[0]
+                r_full = u.reward_from_summary(s_full, a)[0]
+                if not s_full["contact_lost"]:
+                    n_kept += 1
+                    for key in keys:
+                        den = max(abs(s_full[key]), 1e-12)
+                        err_full_kept[key] = max(err_full_kept[key], abs(s_sup[key] - s_full[key]) / den)
+                    rew_kept = max(rew_kept, abs(r_sup - r_full))
+                else:
+                    n_lost += 1
+                    rew_lost.append(r_sup - r_full)
+    finally:
+        env.close()
+    return {
+        "env_kwargs": dict(env_kwargs or {}),
+        "scenarios": [int(k) for k in scenarios],
+        "split": split,
+        "actions_per_scenario": int(n_actions) + 1,
+        "superposed_vs_linear_solve_max_rel_error": err_lin,
+        "contact_kept": {"n": n_kept, "superposed_vs_full_solve_max_rel_error": err_full_kept,
+                         "reward_max_abs_error": rew_kept},
+        "contact_lost": {"n": n_lost,
+                         "reward_error_superposed_minus_full": {
+                             "min": float(np.min(rew_lost)) if rew_lost else None,
+                             "max": float(np.max(rew_lost)) if rew_lost else None}},
+        "wall_time_s": round(time.perf_counter() - t0, 1),
+    }
+
+
+def main(argv=None) -> int:
+    import argparse
+
+    p = argparse.ArgumentParser(prog="python -m agents.oracle",
+                                description="How exact is the oracle's superposition? (superposed vs full solves)")
+    p.add_argument("--check", action="store_true", help="run the superposition check (the only action)")
+    p.add_argument("--env-kwargs", type=json.loads, default=None, help="JSON dict of env kwargs")
+    p.add_argument("--scenarios", type=int, default=3, help="validation scenarios 0 .. N-1")
+    p.add_argument("--actions", type=int, default=8, help="random actions per scenario (plus do-nothing)")
+    p.add_argument("--seed", type=int, default=0)
+    args = p.parse_args(argv)
+    if not args.check:
+        p.print_help()
+        return 2
+    from agents.evaluation import set_single_thread
+
+    set_single_thread()
+    out = superposition_check(args.env_kwargs, scenarios=range(args.scenarios), n_actions=args.actions, seed=args.seed)
+    print(json.dumps(out, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
