@@ -93,7 +93,8 @@ def resolve_dt(dt: float | str, speed: float, lambda_min: float | None, model: M
 def simulate(speed_kmh: float = 300.0, band: tuple[float, float] | None = None, seed: int | None = None, *,
              irregularity: Any = None, model: ModelConfig | str | Path | None = None,
              dt: float | str = DEFAULT_DT, contact_loss: bool = True, spectrum: Any = "german-low",
-             rng: np.random.Generator | None = None, record_every: int | None = None) -> PassageResult:
+             rng: np.random.Generator | None = None, record_every: int | None = None,
+             method: str = "fast") -> PassageResult:
     """Simulate one passage of the train over the bridge.
 
     Parameters
@@ -109,6 +110,8 @@ def simulate(speed_kmh: float = 300.0, band: tuple[float, float] | None = None, 
     contact_loss : allow wheel-rail separation (force never tensile); False keeps the linear spring.
     spectrum : spectrum name or object for the generated irregularity.
     record_every : record every k-th step (default ``model.solver.record_every``).
+    method : "fast" (the numba kernel) or "reference" (the sparse re-assemble-and-solve baseline of
+        :mod:`tbi_env.physics.reference`, slow; for checks and benchmarks).
 
     Returns
     -------
@@ -166,8 +169,16 @@ def simulate(speed_kmh: float = 300.0, band: tuple[float, float] | None = None, 
             f"{lam_min / (speed * dt_v):.2g} steps per wavelength (< {m.solver.steps_per_wavelength:g}); "
             "use dt='auto' or a smaller dt", UnderResolvedWarning, stacklevel=2)
     asm = _solver.assembled(m, dt_v)
-    out = _solver.run_passage(asm, speed=speed, x0w=x0w, n_steps=n_steps, r=r, contact_loss=bool(contact_loss),
-                              record_every=rec)
+    if method == "fast":
+        out = _solver.run_passage(asm, speed=speed, x0w=x0w, n_steps=n_steps, r=r, contact_loss=bool(contact_loss),
+                                  record_every=rec)
+    elif method == "reference":
+        from tbi_env.physics.reference import reference_passage
+
+        out = reference_passage(m, dt=dt_v, speed=speed, x0w=x0w, n_steps=n_steps, r=r,
+                                contact_loss=bool(contact_loss), record_every=rec)
+    else:
+        raise ValueError(f"method = {method!r} is invalid; valid: 'fast', 'reference'")
     wx = xw[out.record_steps]
     on_bridge = (wx >= 0.0) & (wx <= m.bridge.length)
     return PassageResult(time=out.time, bridge_displacement=out.bridge_displacement,

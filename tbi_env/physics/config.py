@@ -359,6 +359,7 @@ class SolverConfig:
     steps_per_wavelength: float = 10.0  # [-] time steps per shortest wavelength (auto dt and warning)
     gravity: float = GRAVITY  # [m/s²]
     record_every: int = 1  # [-] record every k-th step in the histories
+    window_margin: float = 30.0  # [m] integrate only the line within this distance of the bridge or a wheel
 
     def __post_init__(self) -> None:
         _pos("solver", "element_length", self.element_length, 10.0)
@@ -368,6 +369,7 @@ class SolverConfig:
         _pos("solver", "dt_min", self.dt_min, self.dt_max)
         _pos("solver", "steps_per_wavelength", self.steps_per_wavelength, 1e4)
         _pos("solver", "gravity", self.gravity, 100.0)
+        _pos("solver", "window_margin", self.window_margin)
         if isinstance(self.record_every, bool) or not isinstance(self.record_every, int) or self.record_every < 1:
             _fail("solver", "record_every", self.record_every, "integer >= 1")
 

@@ -4,7 +4,8 @@ Algorithm (one Newmark average-acceleration step, no global iteration)
 ---------------------------------------------------------------------
 The structure (rail + rail bed + spans) and the train are linear and time-invariant; only the
 wheel-rail contact moves. With ``A = K + a0 M + a1 C`` of the structure, factorised once per
-(model, dt) by a profile Cholesky (DOFs interleaved by position, half-bandwidth 7), each step:
+(model, dt) by a block-tridiagonal Cholesky (DOFs interleaved by position in 4 × 4 blocks: one
+bridge position, or two embankment rail nodes, per block), each step:
 
 1. effective loads ``b = M(a0 u + a2 v + a3 a) + C(a1 u + a4 v + a5 a)`` of structure and train
    (+ gravity on the train, + prescribed moving forces on the rail);
@@ -36,79 +37,301 @@ from numba import njit
 from tbi_env.physics.config import ModelConfig
 from tbi_env.physics.errors import DivergenceError
 from tbi_env.physics.newmark import NewmarkCoefficients
-from tbi_env.physics.structure import Profile, Structure, assemble
+from tbi_env.physics.structure import Structure, assemble
 from tbi_env.physics.vehicles import TrainMatrices, train_matrices
 
 # --------------------------------------------------------------------------------------------------
-# profile (skyline) linear algebra
+# block-tridiagonal (4 × 4 blocks) linear algebra: the structure matrices in position order
+
+BS = 4  # block size
+
+
+@dataclass(frozen=True, kw_only=True)
+class BlockLayout:
+    """Map of the structure DOFs onto a block-tridiagonal layout of 4 × 4 blocks.
+
+    Each block holds the DOFs of one bridge position (rail w, θ + bridge DOFs, ≤ 4) or of two
+    consecutive embankment rail nodes; unused slots are padding (identity in the factor, zero in
+    M, C, K). ``pos[d]`` is the padded index (block·4 + slot) of structure DOF ``d``.
+    """
+
+    pos: np.ndarray  # (n_dof,) int64
+    n_blocks: int
+    pad: np.ndarray  # (n_blocks·4,) bool, True for a padding slot
+    node_block: np.ndarray  # (n_nodes,) block of each rail node
+
+
+def block_layout(st: Structure) -> BlockLayout:
+    n_nodes = len(st.x_nodes)
+    starts = np.append(st.rail_dof[:, 0], st.n_dof)
+    counts = np.diff(starts)
+    pos = np.empty(st.n_dof, dtype=np.int64)
+    node_block = np.empty(n_nodes, dtype=np.int64)
+    b = 0
+    i = 0
+    used = []
+    while i < n_nodes:
+        if counts[i] > 2 or i + 1 >= n_nodes or counts[i + 1] > 2:
+            members = [i]
+        else:
+            members = [i, i + 1]
+        slot = 0
+        for k in members:
+            node_block[k] = b
+            for d in range(starts[k], starts[k + 1]):
+                pos[d] = b * BS + slot
+                slot += 1
+        if slot > BS:
+            raise ValueError(f"more than {BS} DOFs at rail node {i}")
+        used.append(slot)
+        b += 1
+        i += len(members)
+    pad = np.ones(b * BS, dtype=bool)
+    pad[pos] = False
+    return BlockLayout(pos=pos, n_blocks=b, pad=pad, node_block=node_block)
+
+
+def to_blocks(mat, lay: BlockLayout, pad_diag: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """(diag (nb,4,4), lower (nb,4,4)) blocks of a symmetric sparse matrix; lower[b] = A[b, b-1]."""
+    coo = mat.tocoo()
+    r = lay.pos[coo.row]
+    c = lay.pos[coo.col]
+    br, bc = r // BS, c // BS
+    if np.any(np.abs(br - bc) > 1):
+        raise ValueError("matrix is not block tridiagonal in the block layout")
+    D = np.zeros((lay.n_blocks, BS, BS))
+    Lo = np.zeros((lay.n_blocks, BS, BS))
+    m = br == bc
+    np.add.at(D, (br[m], r[m] % BS, c[m] % BS), coo.data[m])
+    m = br == bc + 1
+    np.add.at(Lo, (br[m], r[m] % BS, c[m] % BS), coo.data[m])
+    if pad_diag:
+        idx = np.flatnonzero(lay.pad)
+        D[idx // BS, idx % BS, idx % BS] = pad_diag
+    return D, Lo
 
 
 @njit(cache=True)
-def profile_cholesky(first, ptr, vals):  # pragma: no cover - numba
-    """In-place Cholesky L·Lᵀ of a profile matrix; returns (L values, 1/diag, status)."""
-    n = first.shape[0]
-    L = vals.copy()
-    invd = np.empty(n)
-    for i in range(n):
-        fi = first[i]
-        pi = ptr[i]
-        for j in range(fi, i):
-            fj = first[j]
-            pj = ptr[j]
-            k0 = fi if fi > fj else fj
-            s = L[pi + j - fi]
-            for k in range(k0, j):
-                s -= L[pi + k - fi] * L[pj + k - fj]
-            L[pi + j - fi] = s * invd[j]
-        s = L[pi + i - fi]
-        for k in range(fi, i):
-            s -= L[pi + k - fi] * L[pi + k - fi]
-        if not s > 0.0:
-            return L, invd, i + 1
-        d = math.sqrt(s)
-        L[pi + i - fi] = d
-        invd[i] = 1.0 / d
-    return L, invd, 0
+def block_cholesky(D, Lo):  # pragma: no cover - numba
+    """A = L Lᵀ for block-tridiagonal A; returns (Dinv = L_bb⁻¹ (nb,4,4), B = L_b,b-1 (nb,4,4), status)."""
+    nb = D.shape[0]
+    Dinv = np.zeros((nb, 4, 4))
+    B = np.zeros((nb, 4, 4))
+    S = np.empty((4, 4))
+    Lb = np.zeros((4, 4))
+    for b in range(nb):
+        for i in range(4):
+            for j in range(4):
+                S[i, j] = D[b, i, j]
+        if b > 0:
+            # B_b = A_b,b-1 L_{b-1}^-T = Lo_b Dinv_{b-1}^T
+            for i in range(4):
+                for j in range(4):
+                    s = 0.0
+                    for k in range(4):
+                        s += Lo[b, i, k] * Dinv[b - 1, j, k]
+                    B[b, i, j] = s
+            for i in range(4):
+                for j in range(4):
+                    s = 0.0
+                    for k in range(4):
+                        s += B[b, i, k] * B[b, j, k]
+                    S[i, j] -= s
+        for i in range(4):
+            for j in range(4):
+                Lb[i, j] = 0.0
+        for i in range(4):
+            for j in range(i + 1):
+                s = S[i, j]
+                for k in range(j):
+                    s -= Lb[i, k] * Lb[j, k]
+                if i == j:
+                    if not s > 0.0:
+                        return Dinv, B, b + 1
+                    Lb[i, i] = math.sqrt(s)
+                else:
+                    Lb[i, j] = s / Lb[j, j]
+        # inverse of the lower-triangular Lb
+        for j in range(4):
+            Dinv[b, j, j] = 1.0 / Lb[j, j]
+            for i in range(j + 1, 4):
+                s = 0.0
+                for k in range(j, i):
+                    s -= Lb[i, k] * Dinv[b, k, j]
+                Dinv[b, i, j] = s / Lb[i, i]
+    return Dinv, B, 0
 
 
 @njit(cache=True)
-def profile_solve(first, ptr, L, invd, y):  # pragma: no cover - numba
-    """Solve L·Lᵀ x = y in place (y becomes x)."""
-    n = first.shape[0]
-    for i in range(n):
-        fi = first[i]
-        pi = ptr[i] - fi
-        s = y[i]
-        for k in range(fi, i):
-            s -= L[pi + k] * y[k]
-        y[i] = s * invd[i]
-    for i in range(n - 1, -1, -1):
-        fi = first[i]
-        pi = ptr[i] - fi
-        x = y[i] * invd[i]
-        y[i] = x
-        for k in range(fi, i):
-            y[k] -= L[pi + k] * x
+def block_solve(Dinv, B, y, lo, hi):  # pragma: no cover - numba
+    """Solve L Lᵀ x = y in place on blocks lo..hi (state outside treated as zero)."""
+    t = np.empty(4)
+    # forward: y_b = Dinv_b (y_b - B_b y_{b-1})
+    for b in range(lo, hi + 1):
+        o = 4 * b
+        if b > lo:
+            p = o - 4
+            for i in range(4):
+                t[i] = y[o + i] - (B[b, i, 0] * y[p] + B[b, i, 1] * y[p + 1] + B[b, i, 2] * y[p + 2]
+                                   + B[b, i, 3] * y[p + 3])
+        else:
+            for i in range(4):
+                t[i] = y[o + i]
+        for i in range(4):
+            y[o + i] = Dinv[b, i, 0] * t[0] + Dinv[b, i, 1] * t[1] + Dinv[b, i, 2] * t[2] + Dinv[b, i, 3] * t[3]
+    # backward: x_b = Dinv_b^T (y_b - B_{b+1}^T x_{b+1})
+    for b in range(hi, lo - 1, -1):
+        o = 4 * b
+        if b < hi:
+            q = o + 4
+            for i in range(4):
+                t[i] = y[o + i] - (B[b + 1, 0, i] * y[q] + B[b + 1, 1, i] * y[q + 1] + B[b + 1, 2, i] * y[q + 2]
+                                   + B[b + 1, 3, i] * y[q + 3])
+        else:
+            for i in range(4):
+                t[i] = y[o + i]
+        for i in range(4):
+            y[o + i] = Dinv[b, 0, i] * t[0] + Dinv[b, 1, i] * t[1] + Dinv[b, 2, i] * t[2] + Dinv[b, 3, i] * t[3]
 
 
 @njit(cache=True)
-def profile_symv2(first, ptr, Mv, Cv, w1, w2, out):  # pragma: no cover - numba
-    """out = M w1 + C w2 for symmetric M, C in the same profile storage."""
-    n = first.shape[0]
-    for i in range(n):
-        out[i] = 0.0
-    for i in range(n):
-        fi = first[i]
-        pi = ptr[i] - fi
-        x1 = w1[i]
-        x2 = w2[i]
-        s = Mv[pi + i] * x1 + Cv[pi + i] * x2
-        for k in range(fi, i):
-            m = Mv[pi + k]
-            c = Cv[pi + k]
-            s += m * w1[k] + c * w2[k]
-            out[k] += m * x1 + c * x2
-        out[i] += s
+def block_symv2(MD, ML, CD, CL, w1, w2, out, lo, hi):  # pragma: no cover - numba
+    """out = M w1 + C w2 on blocks lo..hi for block-tridiagonal symmetric M, C."""
+    for b in range(lo, hi + 1):
+        o = 4 * b
+        for i in range(4):
+            s = 0.0
+            for k in range(4):
+                s += MD[b, i, k] * w1[o + k] + CD[b, i, k] * w2[o + k]
+            if b > lo:
+                p = o - 4
+                for k in range(4):
+                    s += ML[b, i, k] * w1[p + k] + CL[b, i, k] * w2[p + k]
+            if b < hi:
+                q = o + 4
+                for k in range(4):
+                    s += ML[b + 1, k, i] * w1[q + k] + CL[b + 1, k, i] * w2[q + k]
+            out[o + i] = s
+
+
+@njit(cache=True)
+def fast_solve(FD, y, lo, hi):  # pragma: no cover - numba
+    """Solve L Lᵀ x = y in place on blocks lo..hi of a ghost-padded vector (block b at 4(b+1)).
+
+    ``FD[b] = [Dinv_b, E_b, F_b]`` with E_b = Dinv_b B_b and F_b = Dinv_bᵀ B_{b+1}ᵀ: forward
+    ``y_b = Dinv_b y_b − E_b y_{b−1}``, backward ``x_b = Dinv_bᵀ y_b − F_b x_{b+1}``. Values outside
+    lo..hi are treated as zero.
+    """
+    p0 = 0.0
+    p1 = 0.0
+    p2 = 0.0
+    p3 = 0.0
+    for b in range(lo, hi + 1):
+        o = 4 * b + 4
+        b0 = y[o]
+        b1 = y[o + 1]
+        b2 = y[o + 2]
+        b3 = y[o + 3]
+        c0 = FD[b, 0, 0, 0] * b0
+        c1 = FD[b, 0, 1, 0] * b0 + FD[b, 0, 1, 1] * b1
+        c2 = FD[b, 0, 2, 0] * b0 + FD[b, 0, 2, 1] * b1 + FD[b, 0, 2, 2] * b2
+        c3 = FD[b, 0, 3, 0] * b0 + FD[b, 0, 3, 1] * b1 + FD[b, 0, 3, 2] * b2 + FD[b, 0, 3, 3] * b3
+        q0 = c0 - ((FD[b, 1, 0, 0] * p0 + FD[b, 1, 0, 1] * p1) + (FD[b, 1, 0, 2] * p2 + FD[b, 1, 0, 3] * p3))
+        q1 = c1 - ((FD[b, 1, 1, 0] * p0 + FD[b, 1, 1, 1] * p1) + (FD[b, 1, 1, 2] * p2 + FD[b, 1, 1, 3] * p3))
+        q2 = c2 - ((FD[b, 1, 2, 0] * p0 + FD[b, 1, 2, 1] * p1) + (FD[b, 1, 2, 2] * p2 + FD[b, 1, 2, 3] * p3))
+        q3 = c3 - ((FD[b, 1, 3, 0] * p0 + FD[b, 1, 3, 1] * p1) + (FD[b, 1, 3, 2] * p2 + FD[b, 1, 3, 3] * p3))
+        y[o] = q0
+        y[o + 1] = q1
+        y[o + 2] = q2
+        y[o + 3] = q3
+        p0 = q0
+        p1 = q1
+        p2 = q2
+        p3 = q3
+    p0 = 0.0
+    p1 = 0.0
+    p2 = 0.0
+    p3 = 0.0
+    for b in range(hi, lo - 1, -1):
+        o = 4 * b + 4
+        b0 = y[o]
+        b1 = y[o + 1]
+        b2 = y[o + 2]
+        b3 = y[o + 3]
+        c0 = FD[b, 0, 0, 0] * b0 + FD[b, 0, 1, 0] * b1 + FD[b, 0, 2, 0] * b2 + FD[b, 0, 3, 0] * b3
+        c1 = FD[b, 0, 1, 1] * b1 + FD[b, 0, 2, 1] * b2 + FD[b, 0, 3, 1] * b3
+        c2 = FD[b, 0, 2, 2] * b2 + FD[b, 0, 3, 2] * b3
+        c3 = FD[b, 0, 3, 3] * b3
+        q0 = c0 - ((FD[b, 2, 0, 0] * p0 + FD[b, 2, 0, 1] * p1) + (FD[b, 2, 0, 2] * p2 + FD[b, 2, 0, 3] * p3))
+        q1 = c1 - ((FD[b, 2, 1, 0] * p0 + FD[b, 2, 1, 1] * p1) + (FD[b, 2, 1, 2] * p2 + FD[b, 2, 1, 3] * p3))
+        q2 = c2 - ((FD[b, 2, 2, 0] * p0 + FD[b, 2, 2, 1] * p1) + (FD[b, 2, 2, 2] * p2 + FD[b, 2, 2, 3] * p3))
+        q3 = c3 - ((FD[b, 2, 3, 0] * p0 + FD[b, 2, 3, 1] * p1) + (FD[b, 2, 3, 2] * p2 + FD[b, 2, 3, 3] * p3))
+        y[o] = q0
+        y[o + 1] = q1
+        y[o + 2] = q2
+        y[o + 3] = q3
+        p0 = q0
+        p1 = q1
+        p2 = q2
+        p3 = q3
+
+
+@njit(cache=True)
+def fast_symv2(RM, RC, w1, w2, out, lo, hi):  # pragma: no cover - numba
+    """out_b = Σ_k RM[b,k,:] w1[4b + k] + RC[b,k,:] w2[4b + k], k < 12 (blocks b−1, b, b+1), on lo..hi.
+
+    Ghost-padded vectors (block b at 4(b+1)); values outside lo..hi are used as stored.
+    """
+    for b in range(lo, hi + 1):
+        o = 4 * b
+        s0 = 0.0
+        s1 = 0.0
+        s2 = 0.0
+        s3 = 0.0
+        for k in range(12):
+            x1 = w1[o + k]
+            x2 = w2[o + k]
+            s0 += RM[b, k, 0] * x1 + RC[b, k, 0] * x2
+            s1 += RM[b, k, 1] * x1 + RC[b, k, 1] * x2
+            s2 += RM[b, k, 2] * x1 + RC[b, k, 2] * x2
+            s3 += RM[b, k, 3] * x1 + RC[b, k, 3] * x2
+        out[o + 4] = s0
+        out[o + 5] = s1
+        out[o + 6] = s2
+        out[o + 7] = s3
+
+
+def fast_factor_arrays(Dinv: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """FD (nb, 3, 4, 4) = [Dinv_b, E_b = Dinv_b B_b, F_b = Dinv_bᵀ B_{b+1}ᵀ] for :func:`fast_solve`."""
+    FD = np.zeros((Dinv.shape[0], 3, 4, 4))
+    FD[:, 0] = np.tril(Dinv)
+    FD[1:, 1] = np.einsum("bij,bjk->bik", Dinv[1:], B[1:])
+    FD[:-1, 2] = np.einsum("bji,bkj->bik", Dinv[:-1], B[1:])
+    return FD
+
+
+def block_types(RM: np.ndarray, RC: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Unique (M, C) block rows: (TM (n_types, 12, 4), TC, btype (nb,)) with RM[b] = TM[btype[b]]."""
+    keys: dict[bytes, int] = {}
+    btype = np.empty(RM.shape[0], dtype=np.int64)
+    reps = []
+    for b in range(RM.shape[0]):
+        k = RM[b].tobytes() + RC[b].tobytes()
+        if k not in keys:
+            keys[k] = len(reps)
+            reps.append(b)
+        btype[b] = keys[k]
+    return np.ascontiguousarray(RM[reps]), np.ascontiguousarray(RC[reps]), btype
+
+
+def row_blocks(Dg: np.ndarray, Lo: np.ndarray) -> np.ndarray:
+    """(nb, 12, 4) transposed block rows [A_b,b−1 | A_bb | A_b,b+1] of a block-tridiagonal symmetric A."""
+    nb = Dg.shape[0]
+    R = np.zeros((nb, 4, 12))
+    R[1:, :, 0:4] = Lo[1:]
+    R[:, :, 4:8] = Dg
+    R[:-1, :, 8:12] = np.transpose(Lo[1:], (0, 2, 1))
+    return np.ascontiguousarray(np.transpose(R, (0, 2, 1)))
 
 
 @njit(cache=True)
@@ -212,48 +435,81 @@ def solve_contact(W, Wc, g0, active, contact_loss, F):  # pragma: no cover - num
     return -2
 
 
+
+
 @njit(cache=True)
-def passage_kernel(first, ptr, Lf, invd, Mp, Cp, rail_dof, x_nodes, Ginv,
-                   Mv, Cv, Avinv, AvE, Hc, gv, wheel_dof, cidx, pres, body_dof,
+def passage_kernel(FD, TM, TC, btype, rail_pos, x_nodes, node_block, Ginv,
+                   Mv, Cv, Avinv, gv, c_veh, c_dof, Hc, body_local, cidx, pres,
                    kH, contact_loss, x0w, speed, dt, n_steps, rr, coef,
                    u, v, a, uv, vv, av, Fall, active,
-                   mid_b, mid_r, rec_every,
+                   mid_b, mid_r, rec_every, win_margin, bridge_len,
                    o_bd, o_ba, o_ra, o_rel, o_cb, o_F, o_sep, limit_u, limit_F):  # pragma: no cover - numba
     """Run the passage; state arrays are updated in place. Returns (status, step).
 
+    Structure state u, v, a: ghost-padded block layout (block b at 4(b+1)); ``FD[b] = [Dinv_b, E_b,
+    F_b]`` of the factorised A; M and C block rows by type (``TM[btype[b]]``). Train state
+    (n_vehicles, n_dof_vehicle). Only blocks within ``win_margin`` [m] of the bridge or of a wheelset
+    are integrated (``win_margin < 0``: all blocks); the line beyond is at rest to rounding.
     status 0: done; 1: diverged at ``step``; 2: contact problem failed at ``step``.
     """
     a0, a1, a2, a3, a4, a5, a6, a7 = coef[0], coef[1], coef[2], coef[3], coef[4], coef[5], coef[6], coef[7]
     ns = u.shape[0]
-    nv = uv.shape[0]
+    nveh = uv.shape[0]
+    nd = uv.shape[1]
     nw = x0w.shape[0]
-    nc = wheel_dof.shape[0]
+    nc = c_veh.shape[0]
     nn = x_nodes.shape[0]
+    nb = FD.shape[0]
     n_spans = mid_b.shape[0]
-    n_veh = body_dof.shape[0]
-    w1 = np.empty(ns)
-    w2 = np.empty(ns)
-    bs = np.empty(ns)
-    un = np.empty(ns)
-    bv = np.empty(nv)
-    v0 = np.empty(nv)
+    w1 = np.zeros(ns)
+    w2 = np.zeros(ns)
+    bs = np.zeros(ns)
+    un = np.zeros(ns)
+    bv = np.empty(nd)
+    v0 = np.zeros((nveh, nd))
     g0 = np.empty(nc)
     Fc = np.zeros(nc)
     W = np.empty((nc, nc))
     Wc = np.empty((nc, nc))
+    Gb = np.zeros((nc, nc, 4, 4))
     ew = np.zeros(nw, dtype=np.int64)
+    eprev = np.full(nw, -2, dtype=np.int64)
     Nw = np.zeros((nw, 4))
     onr = np.zeros(nw, dtype=np.bool_)
+    chg = np.zeros(nw, dtype=np.bool_)
+    wheel_of_c = np.empty(nc, dtype=np.int64)
+    for j in range(nw):
+        if cidx[j] >= 0:
+            wheel_of_c[cidx[j]] = j
     xlo = x_nodes[0]
     xhi = x_nodes[nn - 1]
+    xmin0 = x0w[0]
+    xmax0 = x0w[0]
+    for j in range(nw):
+        xmin0 = min(xmin0, x0w[j])
+        xmax0 = max(xmax0, x0w[j])
     for j in range(nw):  # initial element of each wheel
         e = 0
         while e < nn - 2 and x0w[j] > x_nodes[e + 1]:
             e += 1
         ew[j] = e
+    nlo = 0
+    nhi = 0
+    blo = 0
+    bhi = nb - 1
     rec = 0
     for step in range(0, n_steps + 1):
         t = step * dt
+        # ---- integration window (blocks) ----
+        if win_margin >= 0.0:
+            xa = min(xmin0 + speed * t, 0.0) - win_margin
+            xb = max(xmax0 + speed * t, bridge_len) + win_margin
+            while nlo < nn - 1 and x_nodes[nlo + 1] <= xa:
+                nlo += 1
+            while nhi < nn - 1 and x_nodes[nhi] < xb:
+                nhi += 1
+            blo = node_block[nlo]
+            bhi = node_block[nhi]
         # ---- wheel positions, elements and shape functions at t ----
         for j in range(nw):
             x = x0w[j] + speed * t
@@ -275,60 +531,87 @@ def passage_kernel(first, ptr, Lf, invd, Mp, Cp, rail_dof, x_nodes, Ginv,
                 onr[j] = False
                 for p in range(4):
                     Nw[j, p] = 0.0
+            if step > 0:
+                code = e if onr[j] else -1
+                chg[j] = code != eprev[j]
+                eprev[j] = code
         if step > 0:
             # ---- 1. effective loads ----
-            for i in range(ns):
+            for i in range(4 * blo, 4 * bhi + 8):
                 w1[i] = a0 * u[i] + a2 * v[i] + a3 * a[i]
                 w2[i] = a1 * u[i] + a4 * v[i] + a5 * a[i]
-            profile_symv2(first, ptr, Mp, Cp, w1, w2, bs)
+            for b in range(blo, bhi + 1):
+                o = 4 * b
+                tb = btype[b]
+                s0 = 0.0
+                s1 = 0.0
+                s2 = 0.0
+                s3 = 0.0
+                for k in range(12):
+                    x1 = w1[o + k]
+                    x2_ = w2[o + k]
+                    s0 += TM[tb, k, 0] * x1 + TC[tb, k, 0] * x2_
+                    s1 += TM[tb, k, 1] * x1 + TC[tb, k, 1] * x2_
+                    s2 += TM[tb, k, 2] * x1 + TC[tb, k, 2] * x2_
+                    s3 += TM[tb, k, 3] * x1 + TC[tb, k, 3] * x2_
+                bs[o + 4] = s0
+                bs[o + 5] = s1
+                bs[o + 6] = s2
+                bs[o + 7] = s3
+                un[o + 4] = s0
+                un[o + 5] = s1
+                un[o + 6] = s2
+                un[o + 7] = s3
             for j in range(nw):
                 if cidx[j] < 0 and onr[j]:
                     for p in range(4):
-                        bs[rail_dof[2 * ew[j] + p]] -= pres[j] * Nw[j, p]
-            for i in range(nv):
-                s = gv[i]
-                for k in range(nv):
-                    s += Mv[i, k] * (a0 * uv[k] + a2 * vv[k] + a3 * av[k]) + Cv[i, k] * (a1 * uv[k] + a4 * vv[k] + a5 * av[k])
-                bv[i] = s
-            for i in range(nv):
-                s = 0.0
-                for k in range(nv):
-                    s += Avinv[i, k] * bv[k]
-                v0[i] = s
+                        q = rail_pos[2 * ew[j] + p]
+                        bs[q] -= pres[j] * Nw[j, p]
+                        un[q] -= pres[j] * Nw[j, p]
+            for k in range(nveh):
+                for i in range(nd):
+                    s = gv[k, i]
+                    for m in range(nd):
+                        s += Mv[k, i, m] * (a0 * uv[k, m] + a2 * vv[k, m] + a3 * av[k, m]) \
+                            + Cv[k, i, m] * (a1 * uv[k, m] + a4 * vv[k, m] + a5 * av[k, m])
+                    bv[i] = s
+                for i in range(nd):
+                    s = 0.0
+                    for m in range(nd):
+                        s += Avinv[k, i, m] * bv[m]
+                    v0[k, i] = s
             # ---- 2. contact-free structure response ----
-            for i in range(ns):
-                un[i] = bs[i]
-            profile_solve(first, ptr, Lf, invd, un)
+            fast_solve(FD, un, blo, bhi)
             # ---- 3. contact problem ----
-            for j in range(nw):
-                c = cidx[j]
-                if c < 0:
-                    continue
-                s = rr[step, j] - v0[wheel_dof[c]]
+            for c in range(nc):
+                j = wheel_of_c[c]
+                s = rr[step, j] - v0[c_veh[c], c_dof[c]]
                 if onr[j]:
                     b0 = 2 * ew[j]
                     for p in range(4):
-                        s += Nw[j, p] * un[rail_dof[b0 + p]]
+                        s += Nw[j, p] * un[rail_pos[b0 + p]]
                 g0[c] = s
-            for j in range(nw):
-                c = cidx[j]
-                if c < 0:
-                    continue
-                for jj in range(nw):
-                    d = cidx[jj]
-                    if d < 0:
-                        continue
+            for c in range(nc):
+                j = wheel_of_c[c]
+                for d in range(c, nc):
+                    jj = wheel_of_c[d]
                     s = Hc[c, d]
                     if onr[j] and onr[jj]:
                         bj = 2 * ew[j]
                         bk = 2 * ew[jj]
+                        if chg[j] or chg[jj]:
+                            for p in range(4):
+                                for q in range(4):
+                                    Gb[c, d, p, q] = Ginv[bj + p, bk + q]
                         for p in range(4):
                             q0 = 0.0
                             for q in range(4):
-                                q0 += Ginv[bj + p, bk + q] * Nw[jj, q]
+                                q0 += Gb[c, d, p, q] * Nw[jj, q]
                             s += Nw[j, p] * q0
                     Wc[c, d] = s
+                    Wc[d, c] = s
                     W[c, d] = s
+                    W[d, c] = s
                 W[c, c] += 1.0 / kH
             if nc > 0:
                 it = solve_contact(W, Wc, g0, active, contact_loss, Fc)
@@ -342,29 +625,33 @@ def passage_kernel(first, ptr, Lf, invd, Mp, Cp, rail_dof, x_nodes, Ginv,
                 if c >= 0 and onr[j]:
                     b0 = 2 * ew[j]
                     for p in range(4):
-                        bs[rail_dof[b0 + p]] -= f * Nw[j, p]
-            profile_solve(first, ptr, Lf, invd, bs)
-            for i in range(ns):
+                        bs[rail_pos[b0 + p]] -= f * Nw[j, p]
+            fast_solve(FD, bs, blo, bhi)
+            for i in range(4 * blo + 4, 4 * bhi + 8):
                 an = a0 * (bs[i] - u[i]) - a2 * v[i] - a3 * a[i]
                 v[i] = v[i] + a6 * a[i] + a7 * an
                 a[i] = an
                 u[i] = bs[i]
-            for i in range(nv):
-                s = v0[i]
-                for c in range(nc):
-                    s += AvE[i, c] * Fc[c]
-                an = a0 * (s - uv[i]) - a2 * vv[i] - a3 * av[i]
-                vv[i] = vv[i] + a6 * av[i] + a7 * an
-                av[i] = an
-                uv[i] = s
+            for c in range(nc):
+                k = c_veh[c]
+                for i in range(nd):
+                    v0[k, i] += Avinv[k, i, c_dof[c]] * Fc[c]
+            for k in range(nveh):
+                for i in range(nd):
+                    s = v0[k, i]
+                    an = a0 * (s - uv[k, i]) - a2 * vv[k, i] - a3 * av[k, i]
+                    vv[k, i] = vv[k, i] + a6 * av[k, i] + a7 * an
+                    av[k, i] = an
+                    uv[k, i] = s
             # ---- divergence check ----
             bad = False
             for j in range(nw):
                 if not abs(Fall[j]) < limit_F:
                     bad = True
-            for i in range(nv):
-                if not abs(uv[i]) < limit_u:
-                    bad = True
+            for k in range(nveh):
+                for i in range(nd):
+                    if not abs(uv[k, i]) < limit_u:
+                        bad = True
             for s_ in range(n_spans):
                 if not abs(u[mid_b[s_]]) < limit_u:
                     bad = True
@@ -377,8 +664,8 @@ def passage_kernel(first, ptr, Lf, invd, Mp, Cp, rail_dof, x_nodes, Ginv,
                 o_ba[rec, s_] = a[mid_b[s_]]
                 o_ra[rec, s_] = a[mid_r[s_]]
                 o_rel[rec, s_] = u[mid_r[s_]] - u[mid_b[s_]]
-            for k in range(n_veh):
-                o_cb[rec, k] = av[body_dof[k]] if body_dof[k] >= 0 else 0.0
+            for k in range(nveh):
+                o_cb[rec, k] = av[k, body_local] if body_local >= 0 else 0.0
             for j in range(nw):
                 o_F[rec, j] = Fall[j]
                 c = cidx[j]
@@ -387,8 +674,8 @@ def passage_kernel(first, ptr, Lf, invd, Mp, Cp, rail_dof, x_nodes, Ginv,
                     if onr[j]:
                         b0 = 2 * ew[j]
                         for p in range(4):
-                            yr += Nw[j, p] * u[rail_dof[b0 + p]]
-                    o_sep[rec, j] = uv[wheel_dof[c]] - yr - rr[step, j]
+                            yr += Nw[j, p] * u[rail_pos[b0 + p]]
+                    o_sep[rec, j] = uv[c_veh[c], c_dof[c]] - yr - rr[step, j]
                 else:
                     o_sep[rec, j] = 0.0
             rec += 1
@@ -400,39 +687,57 @@ def passage_kernel(first, ptr, Lf, invd, Mp, Cp, rail_dof, x_nodes, Ginv,
 
 
 @dataclass(frozen=True, kw_only=True)
+class StaticModel:
+    """Model-only data: structure, train, block layout and matrices, stiffness factor for statics."""
+
+    model: ModelConfig
+    structure: Structure
+    train: TrainMatrices
+    layout: BlockLayout
+    MD: np.ndarray
+    ML: np.ndarray
+    CD: np.ndarray
+    CL: np.ndarray
+    KD: np.ndarray
+    KL: np.ndarray
+    K_Dinv: np.ndarray
+    K_B: np.ndarray
+    rail_pos: np.ndarray  # (2·n_nodes,) padded index of [w0, θ0, w1, θ1, ...]
+    veh_nd: int  # DOFs per vehicle
+    Mv: np.ndarray  # (n_veh, nd, nd)
+    Cv: np.ndarray
+    Kv: np.ndarray
+    gv: np.ndarray  # (n_veh, nd)
+    c_veh: np.ndarray  # (n_c,) vehicle of each contact wheelset
+    c_dof: np.ndarray  # (n_c,) local DOF of each contact wheelset
+    body_local: int
+    TM: np.ndarray  # (n_types, 12, 4) unique transposed block rows of M
+    TC: np.ndarray  # (n_types, 12, 4) of C
+    btype: np.ndarray  # (n_blocks,) block-row type
+
+
+@dataclass(frozen=True, kw_only=True)
 class Assembled:
     """Everything that depends only on (model, dt): matrices, factors, compliances."""
 
     model: ModelConfig
     dt: float
-    structure: Structure
-    train: TrainMatrices
+    sm: StaticModel
     coef: np.ndarray  # (8,) Newmark a0..a7
-    first: np.ndarray
-    ptr: np.ndarray
-    Lf: np.ndarray  # profile Cholesky factor of A = K + a0 M + a1 C
-    invd: np.ndarray
-    Mp: np.ndarray
-    Cp: np.ndarray
+    Dinv: np.ndarray  # block Cholesky of A = K + a0 M + a1 C
+    B: np.ndarray
     Ginv: np.ndarray  # (n_rail_dof, n_rail_dof) block of A⁻¹ on the rail DOFs
-    Avinv: np.ndarray  # (n_v, n_v) inverse of the train's effective matrix
-    AvE: np.ndarray  # (n_v, n_c) = Avinv[:, wheel_dof]
-    Hc: np.ndarray  # (n_c, n_c) = Avinv[wheel_dof][:, wheel_dof]
+    Avinv: np.ndarray  # (n_veh, nd, nd) inverse of each vehicle's effective matrix
+    Hc: np.ndarray  # (n_c, n_c) train compliance at the contact wheelsets
+    FD: np.ndarray  # (n_blocks, 3, 4, 4) factor arrays of fast_solve
 
+    @property
+    def structure(self) -> Structure:
+        return self.sm.structure
 
-@dataclass(frozen=True, kw_only=True)
-class StaticModel:
-    """Model-only data: structure, train, stiffness factor for the static equilibrium."""
-
-    model: ModelConfig
-    structure: Structure
-    train: TrainMatrices
-    first: np.ndarray
-    ptr: np.ndarray
-    Kf: np.ndarray
-    Kinvd: np.ndarray
-    Mp: np.ndarray
-    Cp: np.ndarray
+    @property
+    def train(self) -> TrainMatrices:
+        return self.sm.train
 
 
 _STATIC_CACHE: OrderedDict = OrderedDict()
@@ -451,23 +756,43 @@ def _cached(cache: OrderedDict, key, build):
     return val
 
 
+def clear_caches() -> None:
+    """Forget all cached assembled models and factorisations."""
+    _STATIC_CACHE.clear()
+    _DYN_CACHE.clear()
+
+
 def static_model(model: ModelConfig) -> StaticModel:
-    """Assembled structure and train of ``model`` (cached)."""
+    """Assembled structure and train of ``model`` in the block layout (cached on the model)."""
 
     def build() -> StaticModel:
         st = assemble(model)
         tr = train_matrices(model.train, model.solver.gravity)
-        A = (st.K + st.M + st.C).tocsr()  # union pattern
-        first, ptr = Profile.pattern(A)
-        Kp = Profile.from_sparse(st.K, first, ptr).values
-        Mp = Profile.from_sparse(st.M, first, ptr).values
-        Cp = Profile.from_sparse(st.C, first, ptr).values
-        Kf, Kinvd, status = profile_cholesky(first, ptr, Kp)
+        lay = block_layout(st)
+        MD, ML = to_blocks(st.M, lay)
+        CD, CL = to_blocks(st.C, lay)
+        KD, KL = to_blocks(st.K, lay)
+        Kd_pad, _ = to_blocks(st.K, lay, pad_diag=1.0)
+        K_Dinv, K_B, status = block_cholesky(Kd_pad, KL)
         if status:
-            raise ValueError(f"model {model.name!r}: the structure stiffness is singular at DOF {status - 1} "
+            raise ValueError(f"model {model.name!r}: the structure stiffness is singular near block {status - 1} "
                              "(check the supports and the rail bed)")
-        return StaticModel(model=model, structure=st, train=tr, first=first, ptr=ptr, Kf=Kf, Kinvd=Kinvd,
-                           Mp=Mp, Cp=Cp)
+        nveh = model.train.n_vehicles
+        nd = model.train.vehicle.n_dof
+        Mv = np.zeros((nveh, nd, nd))
+        Cv = np.zeros((nveh, nd, nd))
+        Kv = np.zeros((nveh, nd, nd))
+        gv = np.zeros((nveh, nd))
+        for k in range(nveh):
+            sl = slice(k * nd, (k + 1) * nd)
+            Mv[k], Cv[k], Kv[k], gv[k] = tr.M[sl, sl], tr.C[sl, sl], tr.K[sl, sl], tr.gravity[sl]
+        c_veh = (tr.wheel_dof // nd).astype(np.int64) if nd else np.zeros(0, dtype=np.int64)
+        c_dof = (tr.wheel_dof % nd).astype(np.int64) if nd else np.zeros(0, dtype=np.int64)
+        body_local = int(tr.body_dof[0] % nd) if nd and tr.body_dof[0] >= 0 else -1
+        TM, TC, btype = block_types(row_blocks(MD, ML), row_blocks(CD, CL))
+        return StaticModel(TM=TM, TC=TC, btype=btype, model=model, structure=st, train=tr, layout=lay, MD=MD, ML=ML, CD=CD, CL=CL, KD=KD,
+                           KL=KL, K_Dinv=K_Dinv, K_B=K_B, rail_pos=lay.pos[st.rail_dof_flat], veh_nd=nd, Mv=Mv,
+                           Cv=Cv, Kv=Kv, gv=gv, c_veh=c_veh, c_dof=c_dof, body_local=body_local)
 
     return _cached(_STATIC_CACHE, model, build)
 
@@ -479,45 +804,42 @@ def assembled(model: ModelConfig, dt: float) -> Assembled:
         sm = static_model(model)
         co = np.array(NewmarkCoefficients(dt=dt).a)
         a0, a1 = co[0], co[1]
-        Ap = sm.Mp * a0 + sm.Cp * a1
-        Kp = Profile.from_sparse(sm.structure.K, sm.first, sm.ptr).values
-        Ap = Ap + Kp
-        Lf, invd, status = profile_cholesky(sm.first, sm.ptr, Ap)
+        AD = sm.KD + a0 * sm.MD + a1 * sm.CD
+        AL = sm.KL + a0 * sm.ML + a1 * sm.CL
+        pad = np.flatnonzero(sm.layout.pad)
+        AD[pad // BS, pad % BS, pad % BS] = 1.0
+        Dinv, B, status = block_cholesky(AD, AL)
         if status:
-            raise ValueError(f"model {model.name!r}: effective matrix not positive definite at DOF {status - 1}")
-        Ginv = _rail_inverse_block(sm.first, sm.ptr, Lf, invd, sm.structure.rail_dof_flat)
-        tr = sm.train
-        if tr.n_dof:
-            Av = tr.K + a0 * tr.M + a1 * tr.C
-            Avinv = np.linalg.inv(Av)
-        else:
-            Avinv = np.zeros((0, 0))
-        AvE = np.ascontiguousarray(Avinv[:, tr.wheel_dof]) if tr.n_dof else np.zeros((0, 0))
-        Hc = np.ascontiguousarray(Avinv[np.ix_(tr.wheel_dof, tr.wheel_dof)]) if tr.n_dof else np.zeros((0, 0))
-        return Assembled(model=model, dt=dt, structure=sm.structure, train=tr, coef=co, first=sm.first,
-                         ptr=sm.ptr, Lf=Lf, invd=invd, Mp=sm.Mp, Cp=sm.Cp, Ginv=Ginv, Avinv=Avinv, AvE=AvE, Hc=Hc)
+            raise ValueError(f"model {model.name!r}: effective matrix not positive definite near block {status - 1}")
+        Ginv = np.empty((len(sm.rail_pos), len(sm.rail_pos)))
+        _rail_inverse_block_kernel(Dinv, B, sm.rail_pos, Ginv)
+        Av = sm.Kv + a0 * sm.Mv + a1 * sm.Cv
+        Avinv = np.linalg.inv(Av) if sm.veh_nd else np.zeros_like(Av)
+        nc = len(sm.c_veh)
+        Hc = np.zeros((nc, nc))
+        for c in range(nc):
+            for d in range(nc):
+                if sm.c_veh[c] == sm.c_veh[d]:
+                    Hc[c, d] = Avinv[sm.c_veh[c], sm.c_dof[c], sm.c_dof[d]]
+        return Assembled(model=model, dt=dt, sm=sm, coef=co, Dinv=Dinv, B=B, Ginv=Ginv,
+                         Avinv=np.ascontiguousarray(Avinv), Hc=Hc, FD=fast_factor_arrays(Dinv, B))
 
     return _cached(_DYN_CACHE, (model, float(dt)), build)
 
 
 @njit(cache=True)
-def _rail_inverse_block_kernel(first, ptr, L, invd, rdof, out):  # pragma: no cover - numba
-    n = first.shape[0]
-    m = rdof.shape[0]
+def _rail_inverse_block_kernel(Dinv, B, rpos, out):  # pragma: no cover - numba
+    n = Dinv.shape[0] * 4
+    nb = Dinv.shape[0]
+    m = rpos.shape[0]
     y = np.empty(n)
     for c in range(m):
         for i in range(n):
             y[i] = 0.0
-        y[rdof[c]] = 1.0
-        profile_solve(first, ptr, L, invd, y)
+        y[rpos[c]] = 1.0
+        block_solve(Dinv, B, y, 0, nb - 1)
         for r in range(m):
-            out[r, c] = y[rdof[r]]
-
-
-def _rail_inverse_block(first, ptr, L, invd, rdof) -> np.ndarray:
-    out = np.empty((rdof.shape[0], rdof.shape[0]))
-    _rail_inverse_block_kernel(first, ptr, L, invd, rdof.astype(np.int64), out)
-    return out
+            out[r, c] = y[rpos[r]]
 
 
 def static_equilibrium(sm: StaticModel, x_w: np.ndarray, r_w: np.ndarray) -> dict[str, np.ndarray]:
@@ -526,21 +848,22 @@ def static_equilibrium(sm: StaticModel, x_w: np.ndarray, r_w: np.ndarray) -> dic
     Solves K_s u_s = −Nᵀ F, K_v u_v = g + Eᵀ F, F = k_H max(N u_s + r − E u_v, 0) (active set).
     Structure self-weight is not included: displacements are train-induced.
 
-    Returns dict with u (n_s,), uv (n_v,), F (n_w,) [N], active (n_c,) bool.
+    Returns dict with u (padded structure state), uv (n_veh, nd), F (n_w,) [N], active (n_c,) bool.
     """
     st, tr = sm.structure, sm.train
     kH = sm.model.contact.hertz_stiffness
     e, N, on = st.rail_row(x_w)
     nw = len(x_w)
-    ns = st.n_dof
-    cols = np.zeros((nw, ns))
-    Z = np.zeros((ns, nw))
+    npad = sm.layout.n_blocks * BS
+    nb = sm.layout.n_blocks
+    cols = np.zeros((nw, npad))
+    Z = np.zeros((npad, nw))
     for j in range(nw):
         if on[j]:
-            d = st.rail_dof_flat[2 * e[j]:2 * e[j] + 4]
+            d = sm.rail_pos[2 * e[j]:2 * e[j] + 4]
             cols[j, d] = N[j]
             z = cols[j].copy()
-            profile_solve(sm.first, sm.ptr, sm.Kf, sm.Kinvd, z)
+            block_solve(sm.K_Dinv, sm.K_B, z, 0, nb - 1)
             Z[:, j] = z
     Gs = cols @ Z  # (nw, nw) static rail compliance at the wheels
     ci = tr.contact_index
@@ -581,7 +904,8 @@ def static_equilibrium(sm: StaticModel, x_w: np.ndarray, r_w: np.ndarray) -> dic
     Fall[cw] = Fc
     Fall[pw] = Fp
     u = -(Z @ Fall)
-    return {"u": u, "uv": uv, "F": Fall, "active": active}
+    nveh = sm.model.train.n_vehicles
+    return {"u": u, "uv": uv.reshape(nveh, sm.veh_nd), "F": Fall, "active": active}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -602,42 +926,46 @@ LIMIT_F_FACTOR = 1e4  # [-] times the largest static wheel load
 
 
 def run_passage(asm: Assembled, *, speed: float, x0w: np.ndarray, n_steps: int, r: np.ndarray,
-                contact_loss: bool, record_every: int = 1) -> KernelOutput:
+                contact_loss: bool, record_every: int = 1, window: bool = True) -> KernelOutput:
     """Integrate one passage with the fast kernel.
 
     Parameters
     ----------
     asm : assembled model at step dt; speed : train speed [m/s]; x0w : (n_w,) wheel positions at t=0 [m];
     n_steps : number of steps; r : (n_steps+1, n_w) irregularity under each wheel at each step [m];
-    contact_loss : allow loss of contact; record_every : record every k-th step.
+    contact_loss : allow loss of contact; record_every : record every k-th step;
+    window : integrate only the blocks within ``solver.window_margin`` of the bridge and the train.
     """
-    sm = static_model(asm.model)
-    st, tr = asm.structure, asm.train
+    sm = asm.sm
+    st, tr = sm.structure, sm.train
     eq = static_equilibrium(sm, x0w, r[0])
-    u = eq["u"].copy()
+    u = np.zeros(eq["u"].shape[0] + 2 * BS)  # ghost-padded: block b at 4(b+1)
+    u[BS:-BS] = eq["u"]
     v = np.zeros_like(u)
     a = np.zeros_like(u)
-    uv = eq["uv"].copy()
+    uv = np.ascontiguousarray(eq["uv"])
     vv = np.zeros_like(uv)
     av = np.zeros_like(uv)
     Fall = eq["F"].copy()
     active = eq["active"].copy() if contact_loss else np.ones(len(tr.wheel_dof), dtype=bool)
     n_rec = n_steps // record_every + 1
     nsp = len(st.mid_bridge_dof)
-    nveh = len(tr.body_dof)
+    nveh = asm.model.train.n_vehicles
     nw = len(x0w)
     out = {k: np.zeros((n_rec, nsp)) for k in ("bd", "ba", "ra", "rel")}
     o_cb = np.zeros((n_rec, nveh))
     o_F = np.zeros((n_rec, nw))
     o_sep = np.zeros((n_rec, nw))
     limit_F = LIMIT_F_FACTOR * max(1.0, float(np.max(np.abs(tr.static_wheel_loads))))
+    pos = sm.layout.pos
+    margin = float(asm.model.solver.window_margin) if window else -1.0
     status, step = passage_kernel(
-        asm.first, asm.ptr, asm.Lf, asm.invd, asm.Mp, asm.Cp, st.rail_dof_flat, st.x_nodes, asm.Ginv,
-        np.ascontiguousarray(tr.M), np.ascontiguousarray(tr.C), asm.Avinv, asm.AvE, asm.Hc, tr.gravity,
-        tr.wheel_dof, tr.contact_index, tr.prescribed_force, tr.body_dof,
-        float(asm.model.contact.hertz_stiffness), bool(contact_loss), np.asarray(x0w, dtype=float), float(speed),
-        float(asm.dt), int(n_steps), np.ascontiguousarray(r, dtype=float), asm.coef,
-        u, v, a, uv, vv, av, Fall, active, st.mid_bridge_dof, st.mid_rail_dof, int(record_every),
+        asm.FD, sm.TM, sm.TC, sm.btype, sm.rail_pos + BS, st.x_nodes, sm.layout.node_block, asm.Ginv,
+        sm.Mv, sm.Cv, asm.Avinv, sm.gv, sm.c_veh, sm.c_dof, asm.Hc, sm.body_local, tr.contact_index,
+        tr.prescribed_force, float(asm.model.contact.hertz_stiffness), bool(contact_loss),
+        np.asarray(x0w, dtype=float), float(speed), float(asm.dt), int(n_steps), np.ascontiguousarray(r, dtype=float),
+        asm.coef, u, v, a, uv, vv, av, Fall, active, pos[st.mid_bridge_dof] + BS, pos[st.mid_rail_dof] + BS,
+        int(record_every), margin, float(asm.model.bridge.length),
         out["bd"], out["ba"], out["ra"], out["rel"], o_cb, o_F, o_sep, LIMIT_U, limit_F)
     if status == 1:
         raise DivergenceError("TRBI time integration diverged: non-finite or absurd state", step=int(step),

@@ -155,21 +155,25 @@ def assemble(model: ModelConfig) -> Structure:
     spans = model.bridge.spans
     # ---- rail nodes ----
     xs: list[float] = []
+    elen: list[float] = []  # element lengths, one value per uniform region (identical element matrices)
     if eb > 0:
         nb = max(1, math.ceil(eb / h - 1e-9))
         xs.extend(np.linspace(-eb, 0.0, nb + 1)[:-1])
+        elen.extend([eb / nb] * nb)
     span_ranges = []
     x0 = 0.0
     for s in spans:
         ns = _span_elements(s.length, h)
         start = len(xs)
         xs.extend(np.linspace(x0, x0 + s.length, ns + 1)[:-1])
+        elen.extend([s.length / ns] * ns)
         span_ranges.append((start, start + ns))
         x0 += s.length
     xs.append(x0)
     if ea > 0:
         na = max(1, math.ceil(ea / h - 1e-9))
         xs.extend(np.linspace(x0, x0 + ea, na + 1)[1:])
+        elen.extend([ea / na] * na)
     x_nodes = np.array(xs)
     n_nodes = len(x_nodes)
     # ---- DOF numbering, interleaved by position ----
@@ -214,7 +218,7 @@ def assemble(model: ModelConfig) -> Structure:
     for s, (a, b) in enumerate(span_ranges):
         elem_span[a:b] = s
     for e in range(n_nodes - 1):
-        l = x_nodes[e + 1] - x_nodes[e]
+        l = elen[e]
         dr = np.array([rail_dof[e, 0], rail_dof[e, 1], rail_dof[e + 1, 0], rail_dof[e + 1, 1]])
         Kr = hermite_stiffness(rail.bending_stiffness, l)
         Mr = hermite_mass(rail.mass_per_length, l)
