@@ -87,6 +87,13 @@ def _resonance(args) -> int:
     paths = resonance.run(args.out, _opts(args), speed_kmh=args.speed, band=band)
     print(paths["markdown"].read_text())
     _report(paths)
+    if args.scan:
+        from tbi_env.paper._common import parse_speeds
+
+        default = (300.0, 350.0, 380.0, 400.0, 420.0, 450.0) if args.quick else tuple(range(300, 461, 10))
+        spaths = resonance.scan(args.out, _opts(args), speeds=parse_speeds(args.scan_speeds, default))
+        print(spaths["markdown"].read_text())
+        _report(spaths)
     return 0
 
 
@@ -139,6 +146,8 @@ def add_parser(subparsers) -> None:
     r.add_argument("--speed", type=float, default=390.0, help="train speed [km/h] (default 390)")
     r.add_argument("--band", type=float, nargs=2, default=None, metavar=("LMIN", "LMAX"),
                    help="WI [m] (default: smooth rail, the periodic axle-load excitation of Figs. 7-8)")
+    r.add_argument("--scan", action="store_true", help="also scan the smooth-rail response over speed")
+    r.add_argument("--scan-speeds", default=None, help="speeds of the scan [km/h] (default 300:460:10)")
     r.set_defaults(func=_resonance)
 
     j = sub.add_parser("jump", help="Fig. 13: contact force at 325 km/h with and without loss of contact")

@@ -7,6 +7,7 @@ Units: SI inside; km/h, mm, kN only in tables and figure labels.
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -107,33 +108,69 @@ class RunOptions:
     show_progress: bool = True
 
 
-def simulate_case(speed_kmh: float, band: Band, opts: RunOptions, **overrides: Any):
-    """One passage of the paper model: ``tbi_env.simulate`` with the shared options."""
+def shared_profiles(bands: Sequence[Band], opts: RunOptions, speeds: Sequence[float]) -> dict[Band, Any]:
+    """Irregularity profiles of every wavelength interval in ``bands`` from ONE random phase series.
+
+    One spectral sample over the union (min λmin, max λmax) is drawn with
+    ``numpy.random.default_rng(opts.seed)`` and each interval keeps its own lines of it
+    (:meth:`SpectralSample.restricted`), so the interval profiles share their phases (the paper's
+    sub-interval principle) and sit on one grid (dx = min(0.05 m, λmin/8)). The window covers the wheel
+    path of the model at every speed in ``speeds``. ``None`` (smooth) maps to ``None``.
+    """
+    from tbi_env.physics.api import load_model
+    from tbi_env.physics.irregularity import sample_spectrum
+
+    rough = [b for b in bands if b is not None]
+    out: dict[Band, Any] = {b: None for b in bands}
+    if not rough:
+        return out
+    model = load_model(opts.model)
+    lo = min(b[0] for b in rough)
+    hi = max(b[1] for b in rough)
+    dx = min(0.05, lo / 8.0)
+    ln = model.line
+    x_lo = -ln.start_distance - model.train_wheel_span - 1.0
+    travel = ln.start_distance + model.train_wheel_span + model.bridge.length + ln.end_distance
+    v_max = max(speeds) / 3.6
+    x_hi = -ln.start_distance + travel + v_max * (ln.extra_time + 0.01) + 1.0
+    x0 = math.floor(x_lo / dx) * dx
+    sample = sample_spectrum(opts.spectrum, length=x_hi - x0, dx=dx, band=(lo, hi),
+                             rng=np.random.default_rng(opts.seed), x0=x0)
+    for b in rough:
+        out[b] = sample.restricted(b).profile()
+    return out
+
+
+def simulate_case(speed_kmh: float, band: Band, opts: RunOptions, profile: Any = None, **overrides: Any):
+    """One passage: ``tbi_env.simulate`` with the shared options, on ``profile`` (a Profile from
+    :func:`shared_profiles`) when given, else on the solver's own sample of ``band`` (seed ``opts.seed``)."""
     import tbi_env
 
-    kw: dict[str, Any] = {
-        "speed_kmh": float(speed_kmh),
-        "band": band,
-        "seed": opts.seed,
-        "spectrum": opts.spectrum,
-        "contact_loss": opts.contact_loss,
-    }
+    kw: dict[str, Any] = {"speed_kmh": float(speed_kmh), "contact_loss": opts.contact_loss}
+    if profile is not None:
+        kw["irregularity"] = profile
+    elif band is not None:
+        kw.update(band=band, seed=opts.seed, spectrum=opts.spectrum)
     if opts.dt is not None:
         kw["dt"] = opts.dt
     if opts.model is not None:
         kw["model"] = opts.model
     kw.update(overrides)
-    return tbi_env.simulate(**kw)
+    with warnings.catch_warnings():
+        # the paper's dt = 1 ms under-resolves 0.1-1 m waves by design; the docs discuss it
+        warnings.simplefilter("ignore", category=UserWarning)
+        return tbi_env.simulate(**kw)
 
 
 def run_grid(
     speeds: Sequence[float], bands: Sequence[Band], opts: RunOptions, desc: str
 ) -> dict[tuple[float, Band], dict[str, Any]]:
-    """Summaries of every (speed, band) passage: ``{(speed_kmh, band): summary}``."""
+    """Summaries of every (speed, band) passage on shared-phase profiles: ``{(speed_kmh, band): summary}``."""
+    profiles = shared_profiles(bands, opts, speeds)
     cases = [(v, b) for b in bands for v in speeds]
     out: dict[tuple[float, Band], dict[str, Any]] = {}
     for v, b in progress(cases, total=len(cases), desc=desc, enabled=opts.show_progress):
-        out[(v, b)] = simulate_case(v, b, opts).summary()
+        out[(v, b)] = simulate_case(v, b, opts, profiles[b]).summary()
     return out
 
 

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tbi_env.paper._common import Band, RunOptions, band_label, markdown_table, new_figure, save_figure, simulate_case, write_text
+from tbi_env.paper._common import Band, RunOptions, band_label, markdown_table, new_figure, save_figure, shared_profiles, simulate_case, write_text
 from tbi_env.paper._histories import history, wheelset_on_bridge
 
 
@@ -20,26 +20,32 @@ def run(out_dir: Path, opts: RunOptions, *, speed_kmh: float = 325.0, band: Band
     closest to jumping) unless ``wheelset`` (0-based) is given.
     """
     out_dir = Path(out_dir)
+    profile = shared_profiles([band], opts, [speed_kmh])[band]
     runs = {}
     for loss in (True, False):
-        res = simulate_case(speed_kmh, band, replace(opts, contact_loss=loss))
+        res = simulate_case(speed_kmh, band, replace(opts, contact_loss=loss), profile)
         runs[loss] = (res, history(res, "time"), history(res, "contact_force"), res.summary())
     t_lin, f_lin = runs[False][1], runs[False][2]  # (n_steps,), (n_steps, n_wheelsets) [N]
     on = wheelset_on_bridge(runs[False][0])  # (n_steps, n_wheelsets) bool
     masked = np.where(on, f_lin, np.inf)
     ws = int(np.argmin(masked.min(axis=0))) if wheelset is None else int(wheelset)
 
-    fig, axes = new_figure(width=7.5, height=3.8)
-    ax = axes[0][0]
-    ax.plot(t_lin, f_lin[:, ws] * 1e-3, lw=0.8, color="C3", label="linear contact (tension allowed)")
     t_nl, f_nl = runs[True][1], runs[True][2]
-    ax.plot(t_nl, f_nl[:, ws] * 1e-3, lw=0.9, color="C0", label="with loss of contact (present model)")
-    ax.axhline(0.0, color="k", lw=0.6)
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel(f"contact force, wheelset {ws + 1} [kN]")
-    ax.set_title(f"Fig. 13 — contact force at {speed_kmh:g} km/h, {band_label(band)}", fontsize=9)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
+    on_w = on[:, ws]
+    i_min = int(np.argmin(np.where(on_w, f_lin[:, ws], np.inf)))  # deepest unloading of the linear run
+    half = 0.04  # [s] half-width of the zoom
+    fig, axes = new_figure(2, 1, width=7.5, height=6.0)
+    for ax, sel in ((axes[0][0], on_w), (axes[1][0], np.abs(t_lin - t_lin[i_min]) <= half)):
+        ax.plot(t_lin[sel], f_lin[sel, ws] * 1e-3, lw=0.8, color="C3", label="linear contact (tension allowed)")
+        ax.plot(t_nl[sel], f_nl[sel, ws] * 1e-3, lw=0.9, color="C0", label="with loss of contact (present model)")
+        ax.axhline(0.0, color="k", lw=0.6)
+        ax.set_ylabel(f"contact force, wheelset {ws + 1} [kN]")
+        ax.grid(alpha=0.3)
+    axes[0][0].set_title(f"Fig. 13 — contact force at {speed_kmh:g} km/h, {band_label(band)}, {opts.spectrum} "
+                         f"(seed {opts.seed}); wheelset on the bridge", fontsize=9)
+    axes[1][0].set_title(f"zoom on the lowest force (t = {t_lin[i_min]:.3f} s)", fontsize=9)
+    axes[1][0].set_xlabel("time [s]")
+    axes[0][0].legend(fontsize=7, loc="upper right")
     p = save_figure(fig, out_dir / "fig13_contact_force.png")
 
     rows = []
@@ -50,4 +56,12 @@ def run(out_dir: Path, opts: RunOptions, *, speed_kmh: float = 325.0, band: Band
     md = f"## Fig. 13 — contact force at {speed_kmh:g} km/h, {band_label(band)} (seed {opts.seed})\n\n" + markdown_table(
         ["contact model", "max [kN]", "min [kN]", "max unloading ratio", "contact lost"], rows
     )
+    if runs[False][3]["contact_force_min"] > 0.0:
+        md += ("\nThe linear contact never goes into tension in this case, so both models coincide; a rougher "
+               "track (e.g. `--spectrum german-high`) shows the wheel jump.\n")
+    else:
+        flying = (f_nl[:, ws] <= 0.0) & on_w
+        md += (f"\nWheelset {ws + 1}: {int(flying.sum())} steps without contact on the bridge "
+               f"({flying.sum() * (t_nl[1] - t_nl[0]) * 1e3:.1f} ms in all); the linear spring instead pulls the "
+               f"wheel with up to {-runs[False][3]['contact_force_min'] / 1e3:.1f} kN of tension.\n")
     return {"markdown": write_text(out_dir / "jump.md", md), "figure": p}

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tbi_env.paper._common import Band, RunOptions, band_label, markdown_table, new_figure, save_figure, simulate_case, write_text
+from tbi_env.paper._common import Band, RunOptions, band_label, markdown_table, new_figure, save_figure, shared_profiles, simulate_case, write_text
 from tbi_env.paper._histories import history
 
 
@@ -17,7 +17,7 @@ def run(out_dir: Path, opts: RunOptions, *, speed_kmh: float = 390.0, band: Band
     """Run one passage and write ``fig07_bridge_displacement.png``, ``fig08_rail_minus_bridge.png`` and
     ``resonance.md`` (per-span maxima and the growth of the mid-span response car after car)."""
     out_dir = Path(out_dir)
-    res = simulate_case(speed_kmh, band, opts)
+    res = simulate_case(speed_kmh, band, opts, shared_profiles([band], opts, [speed_kmh])[band])
     t = history(res, "time")  # (n_steps,) [s]
     disp = np.atleast_2d(history(res, "bridge_displacement").T).T  # (n_steps, n_spans) [m]
     rel = np.atleast_2d(history(res, "rail_minus_bridge").T).T  # (n_steps, n_spans) [m]
@@ -56,3 +56,29 @@ def run(out_dir: Path, opts: RunOptions, *, speed_kmh: float = 390.0, band: Band
     s = res.summary()
     md += f"\nSummary: bridge displacement max {s['bridge_displacement_max'] * 1e3:.3f} mm, bridge acceleration max {s['bridge_acceleration_max']:.3f} m/s².\n"
     return {"markdown": write_text(out_dir / "resonance.md", md), "fig7": p7, "fig8": p8}
+
+
+def scan(out_dir: Path, opts: RunOptions, *, speeds=tuple(float(v) for v in range(300, 461, 10))) -> dict[str, Path]:
+    """Smooth-rail maximum bridge displacement and acceleration over speed (where is the resonance?);
+    writes ``resonance_scan.png`` and ``resonance_scan.md``."""
+    from tbi_env.paper._common import run_grid
+
+    out_dir = Path(out_dir)
+    res = run_grid(speeds, [None], opts, desc="resonance scan")
+    disp = np.array([res[(v, None)]["bridge_displacement_max"] for v in speeds])
+    acc = np.array([res[(v, None)]["bridge_acceleration_max"] for v in speeds])
+    fig, axes = new_figure(width=6.5, height=3.6)
+    ax = axes[0][0]
+    ax.plot(speeds, disp * 1e3, "o-", ms=3, color="C0", label="max mid-span displacement")
+    ax.set_xlabel("train speed [km/h]")
+    ax.set_ylabel("max displacement [mm]", color="C0")
+    ax2 = ax.twinx()
+    ax2.plot(speeds, acc, "s-", ms=3, color="C3", label="max mid-span acceleration")
+    ax2.set_ylabel("max acceleration [m/s²]", color="C3")
+    ax.grid(alpha=0.3)
+    ax.set_title("Smooth rail: bridge response over speed (resonance)", fontsize=9)
+    p = save_figure(fig, out_dir / "resonance_scan.png")
+    rows = [[f"{v:g}", f"{d * 1e3:.3f}", f"{a:.3f}"] for v, d, a in zip(speeds, disp, acc, strict=True)]
+    md = "## Resonance scan (smooth rail)\n\n" + markdown_table(["km/h", "max disp [mm]", "max acc [m/s²]"], rows)
+    md += f"\nLargest displacement at {speeds[int(np.argmax(disp))]:g} km/h, largest acceleration at {speeds[int(np.argmax(acc))]:g} km/h.\n"
+    return {"markdown": write_text(out_dir / "resonance_scan.md", md), "figure": p}

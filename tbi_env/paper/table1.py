@@ -26,6 +26,7 @@ from tbi_env.paper._common import (
     new_figure,
     progress,
     save_figure,
+    shared_profiles,
     simulate_case,
     write_text,
 )
@@ -41,10 +42,12 @@ def compute(
     """Summaries ``{(speed_kmh, band): [summary per seed]}`` (seeds ``opts.seed … opts.seed + n_seeds − 1``)."""
     if n_seeds < 1:
         raise ValueError(f"n_seeds must be >= 1, got {n_seeds}")
-    cases = [(s, v, b) for s in range(opts.seed, opts.seed + n_seeds) for b in bands for v in speeds]
+    seeds = range(opts.seed, opts.seed + n_seeds)
+    profiles = {s: shared_profiles(bands, replace(opts, seed=s), speeds) for s in seeds}
+    cases = [(s, v, b) for s in seeds for b in bands for v in speeds]
     out: dict[tuple[float, Band], list[dict]] = {}
     for s, v, b in progress(cases, total=len(cases), desc="table1", enabled=opts.show_progress):
-        out.setdefault((v, b), []).append(simulate_case(v, b, replace(opts, seed=s)).summary())
+        out.setdefault((v, b), []).append(simulate_case(v, b, replace(opts, seed=s), profiles[s][b]).summary())
     return out
 
 

@@ -1,0 +1,140 @@
+"""Convergence study of the TRBI solver in the time step dt and the element length h (prints JSON).
+
+For each irregularity band (default 0.1–30 m and 1–30 m, German low interference, seed 1, one shared
+profile for every run) and speed, the paper model is run at dt = 1e-3 … 2.5e-5 s and the key outputs
+(car body acceleration, contact force max, bridge acceleration, rail acceleration at mid-span) are
+compared with the finest dt; then, at a fixed dt, the element length is refined. The JSON gives the
+values, the relative errors against the finest run, the observed log-log slopes, the wall time per run,
+and the dt the study supports (the largest dt with every output within ``--tol`` of the finest).
+
+Usage::
+
+    OMP_NUM_THREADS=1 python bench/convergence.py                 # full study (a few minutes)
+    python bench/convergence.py --quick                           # 3 dts, 1 band, no mesh study
+    python bench/convergence.py --speeds 300 400 --bands 1 30 --dts 1e-3 5e-4 2.5e-4
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import sys
+import time
+import warnings
+
+import numpy as np
+
+import tbi_env
+from tbi_env.paper._common import RunOptions, shared_profiles
+
+KEYS = ("carbody_acceleration_max", "contact_force_max", "bridge_acceleration_max", "rail_acceleration_max")
+DEFAULT_DTS = (1e-3, 5e-4, 2.5e-4, 1.25e-4, 6.25e-5, 2.5e-5)
+DEFAULT_H = (1.0, 0.5, 0.25, 0.125)
+
+
+def _run(speed, profile, model, dt):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        t0 = time.perf_counter()
+        try:
+            res = tbi_env.simulate(speed_kmh=speed, irregularity=profile, model=model, dt=dt)
+        except Exception as exc:  # a failed run is data too
+            return {"error": f"{type(exc).__name__}: {exc}", "wall_s": time.perf_counter() - t0}
+        wall = time.perf_counter() - t0
+    s = res.summary()
+    out = {k: float(s[k]) for k in KEYS}
+    # the dynamic part of the contact force (its static part would hide the error)
+    out["contact_force_dynamic_max"] = float(s["contact_force_max"] - res.static_wheel_loads.max())
+    out["wall_s"] = wall
+    return out
+
+
+def _slope(xs, errs):
+    xs, errs = np.asarray(xs, float), np.asarray(errs, float)
+    ok = np.isfinite(errs) & (errs > 0)
+    if ok.sum() < 2:
+        return None
+    return float(np.polyfit(np.log(xs[ok]), np.log(errs[ok]), 1)[0])
+
+
+def _study(values, param_name, params):
+    """Relative errors of every output against the finest (last) run, and slopes."""
+    keys = (*KEYS, "contact_force_dynamic_max")
+    finest = values[-1]
+    rows = []
+    for p, v in zip(params, values, strict=True):
+        row = {param_name: p, **v}
+        if "error" not in v and "error" not in finest:
+            row["rel_err"] = {k: abs(v[k] - finest[k]) / abs(finest[k]) for k in keys}
+        rows.append(row)
+    slopes = {}
+    if "error" not in finest:
+        usable = [(p, r) for p, r in zip(params[:-1], rows[:-1], strict=True) if "rel_err" in r]
+        for k in keys:
+            slopes[k] = _slope([p for p, _ in usable], [r["rel_err"][k] for _, r in usable])
+    return rows, slopes
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--speeds", type=float, nargs="+", default=[300.0], help="km/h (default 300)")
+    ap.add_argument("--bands", type=float, nargs="+", default=[0.1, 30.0, 1.0, 30.0],
+                    help="pairs LMIN LMAX [m] (default 0.1 30 1 30)")
+    ap.add_argument("--dts", type=float, nargs="+", default=list(DEFAULT_DTS), help="time steps [s]; last = reference")
+    ap.add_argument("--elements", type=float, nargs="+", default=list(DEFAULT_H), help="element lengths [m]; last = reference")
+    ap.add_argument("--element-dt", type=float, default=1e-4, help="dt of the element-length study [s]")
+    ap.add_argument("--model", default="paper")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--tol", type=float, default=0.05, help="relative tolerance for the supported dt (default 5 %%)")
+    ap.add_argument("--quick", action="store_true", help="1 band (1-30 m), dts 1e-3 5e-4 2.5e-4 1e-4, no mesh study")
+    ap.add_argument("--no-elements", action="store_true", help="skip the element-length study")
+    args = ap.parse_args(argv)
+    if len(args.bands) % 2:
+        ap.error("--bands takes pairs LMIN LMAX")
+    bands = [(args.bands[i], args.bands[i + 1]) for i in range(0, len(args.bands), 2)]
+    dts = sorted(args.dts, reverse=True)
+    hs = sorted(args.elements, reverse=True)
+    if args.quick:
+        bands, dts, args.no_elements = [(1.0, 30.0)], [1e-3, 5e-4, 2.5e-4, 1e-4], True
+    model = tbi_env.load_model(args.model)
+    model = dataclasses.replace(model, solver=dataclasses.replace(model.solver, dt_min=min(min(dts), model.solver.dt_min)))
+    opts = RunOptions(seed=args.seed, model=model)
+    report = {"model": args.model, "seed": args.seed, "spectrum": opts.spectrum, "tol": args.tol, "cases": []}
+    for band in bands:
+        prof = shared_profiles([band], opts, args.speeds)[band]
+        for v in args.speeds:
+            vals = [_run(v, prof, model, dt) for dt in dts]
+            for dt, val in zip(dts, vals, strict=True):
+                print(f"band {band} {v:g} km/h dt {dt:g}: {val}", file=sys.stderr)
+            rows, slopes = _study(vals, "dt", dts)
+            ok = [r["dt"] for r in rows[:-1] if "rel_err" in r and max(r["rel_err"][k] for k in KEYS) <= args.tol]
+            # the largest dt from which every finer dt also meets the tolerance
+            supported = None
+            for r in rows[:-1]:
+                if all(rr["dt"] in ok for rr in rows[:-1] if rr["dt"] <= r["dt"]):
+                    supported = r["dt"]
+                    break
+            case = {"band_m": list(band), "speed_kmh": v, "wheel_travel_per_step_m": [v / 3.6 * dt for dt in dts],
+                    "steps_per_shortest_wavelength": [band[0] / (v / 3.6 * dt) for dt in dts],
+                    "dt_study": rows, "dt_slopes": slopes, "largest_dt_within_tol_s": supported}
+            if supported is not None:
+                case["steps_per_shortest_wavelength_at_supported_dt"] = band[0] / (v / 3.6 * supported)
+            if not args.no_elements:
+                hvals = []
+                for h in hs:
+                    mh = dataclasses.replace(model, solver=dataclasses.replace(model.solver, element_length=h))
+                    val = _run(v, prof, mh, args.element_dt)
+                    print(f"band {band} {v:g} km/h h {h:g}: {val}", file=sys.stderr)
+                    hvals.append(val)
+                hrows, hslopes = _study(hvals, "element_length_m", hs)
+                case.update(element_dt_s=args.element_dt, element_study=hrows, element_slopes=hslopes)
+            report["cases"].append(case)
+    json.dump(report, sys.stdout, indent=1, default=lambda o: None if isinstance(o, float) and not math.isfinite(o) else o)
+    print()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
