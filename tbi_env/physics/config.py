@@ -321,7 +321,7 @@ class LineConfig:
     embankment_before: float | str = "auto"  # [m] or "auto"
     embankment_after: float | str = "auto"  # [m] or "auto"
     rail_end_margin: float = 20.0  # [m]
-    start_distance: float = 5.0  # [m]
+    start_distance: float = 20.0  # [m]
     end_distance: float = 5.0  # [m]
     extra_time: float = 0.0  # [s] free vibration after the passage
 
@@ -359,7 +359,7 @@ class SolverConfig:
     steps_per_wavelength: float = 10.0  # [-] time steps per shortest wavelength (auto dt and warning)
     gravity: float = GRAVITY  # [m/s²]
     record_every: int = 1  # [-] record every k-th step in the histories
-    window_margin: float = 30.0  # [m] integrate only the line within this distance of the bridge or a wheel
+    window_margin: float = 60.0  # [m] integrate the line only up to this distance ahead of the bridge end / front wheel
 
     def __post_init__(self) -> None:
         _pos("solver", "element_length", self.element_length, 10.0)

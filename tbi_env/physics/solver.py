@@ -493,7 +493,6 @@ def passage_kernel(FD, TM, TC, btype, rail_pos, x_nodes, node_block, Ginv,
         while e < nn - 2 and x0w[j] > x_nodes[e + 1]:
             e += 1
         ew[j] = e
-    nlo = 0
     nhi = 0
     blo = 0
     bhi = nb - 1
@@ -502,13 +501,12 @@ def passage_kernel(FD, TM, TC, btype, rail_pos, x_nodes, node_block, Ginv,
         t = step * dt
         # ---- integration window (blocks) ----
         if win_margin >= 0.0:
-            xa = min(xmin0 + speed * t, 0.0) - win_margin
+            # Only the front end of the window moves: the solve on blocks 0..bhi with zero beyond is
+            # exactly Newmark on the leading sub-system (whose factor is the leading part of the full
+            # factor), so the truncation is consistent and stable.
             xb = max(xmax0 + speed * t, bridge_len) + win_margin
-            while nlo < nn - 1 and x_nodes[nlo + 1] <= xa:
-                nlo += 1
             while nhi < nn - 1 and x_nodes[nhi] < xb:
                 nhi += 1
-            blo = node_block[nlo]
             bhi = node_block[nhi]
         # ---- wheel positions, elements and shape functions at t ----
         for j in range(nw):
@@ -655,6 +653,10 @@ def passage_kernel(FD, TM, TC, btype, rail_pos, x_nodes, node_block, Ginv,
             for s_ in range(n_spans):
                 if not abs(u[mid_b[s_]]) < limit_u:
                     bad = True
+            if step % 32 == 0:
+                for i in range(4 * blo + 4, 4 * bhi + 8):
+                    if not abs(u[i]) < limit_u:
+                        bad = True
             if bad:
                 return 1, step
         # ---- record ----
