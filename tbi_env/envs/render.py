@@ -40,7 +40,7 @@ def render_rgb(env: TrackMaintenanceEnv) -> np.ndarray:
         ax1.plot(before.x[::step], 1e3 * before.r[::step], lw=0.6, color="tab:red", label="before")
     if after is not None:
         step = max(1, after.x.size // 2000)
-        ax1.plot(after.x[::step], 1e3 * after.r[::step], lw=0.6, color="tab:blue", label="after action")
+        ax1.plot(after.x[::step], 1e3 * after.r[::step], lw=0.6, color="tab:blue", label="after action (as simulated)")
     ax1.set_xlabel("x [m]")
     ax1.set_ylabel("r [mm]")
     ax1.legend(loc="upper right", fontsize=7)

@@ -38,9 +38,12 @@ Per band ``k`` (documented in :class:`ScenarioGenerator`): post-maintenance qual
 ``age_k ~ Uniform(0, age_max_years)``, growth rate ``b_k = b_nominal_k * LogNormal(0, growth_rate_sigma)``
 (:mod:`tbi_env.envs.deterioration`), and the amplitude factor relative to the nominal spectrum
 ``c_k = q_k * exp(b_k * age_k)``. The log-normal is the natural law for a positive multiplicative
-factor; the defaults give a median factor of about 1.1 with a 5-95 % range of about 0.6-2.0, i.e. from
-tracks better than the German low-interference spectrum (``c = 1``) to tracks somewhat worse than the
+factor; the defaults give a median factor of about 0.9 with a 5-95 % range of about 0.5-2.1, i.e. from
+tracks clearly better than the German low-interference spectrum (``c = 1``) to tracks worse than the
 German high-interference one (``c ~= 1.64``, the square root of the ratio of their ``A`` coefficients).
+For scale: the D1 (3-25 m) standard deviation of the nominal spectrum is about 1.1 mm, inside the
+EN 13848-5 alert-limit range of 1.0-1.5 mm for 230-300 km/h (physics.md §4.2, [M]), so ``c ~ 2`` is a track
+well past its intervention level.
 """
 
 from __future__ import annotations

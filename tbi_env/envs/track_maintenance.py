@@ -10,6 +10,7 @@ import gymnasium as gym
 import numpy as np
 
 from tbi_env.envs._threads import limited_threads
+from tbi_env.irregularity import Profile
 from tbi_env.envs.deterioration import DeteriorationModel
 from tbi_env.envs.maintenance import LEAVE, METHODS, MaintenanceModel
 from tbi_env.envs.reward import REWARD_TERMS, RewardFn
@@ -58,6 +59,17 @@ class TrackMaintenanceEnv(gym.Env):
     decision before each passage, deteriorating between passages by an exponential band-wise model
     (`tbi_env.envs.deterioration`) with the treated bands restored by the maintenance.
 
+    **Two clocks and the resolved band.** One `step` is one maintenance decision and one passage; in the
+    sequential mode consecutive decisions are `interval_years` apart (default 1 year). Inside a passage the
+    solver integrates with a fixed time step `dt` (default 5e-4 s). A wheel at speed `v` samples the rail
+    every `v * dt`, so the irregularity handed to the solver is **anti-aliased in the spectral domain**:
+    only wavelengths `lambda >= lambda_c = v * dt * n` are kept (`n` = the model's `steps_per_wavelength`,
+    10), e.g. `lambda_c` = 0.28 / 0.42 / 0.56 m at 200 / 300 / 400 km/h. Shorter waves are outside the
+    model's resolved band: they are still observed and still treated (what a recording car measures, what a
+    grinding machine removes), but they do not excite the simulated dynamics. `dt=None` instead resolves the
+    whole first band (`dt = lambda_min / (n v)`, about 1e-4 s: a paper-model passage then takes ~10x longer).
+    `env.unwrapped.resolved_wavelength_min_m()` and `info["resolved_wavelength_min_m"]` give `lambda_c`.
+
     The model follows Y. Zhang et al., "Vibration of Train-Rail-Bridge Interaction Considering Rail
     Irregularity with Arbitrary Wavelength", Int. J. Engineering 28(4), 2015 (the paper); the
     irregularity is the German high-speed spectrum (low interference) of its Eq. (1) over 0.1-150 m.
@@ -97,7 +109,7 @@ class TrackMaintenanceEnv(gym.Env):
     The band RMS is the RMS over the irregularity window of the band component of the irregularity, with
     optional relative measurement noise (`observation_noise`, a normal factor `1 + sigma * N(0, 1)`,
     drawn from the scenario's own noise stream); the nominal band RMS is `sqrt` of the nominal spectrum's
-    variance over the band (0.1-1 m: 0.005 mm ... 90-150 m: 2.2 mm for german-low), so a band entry reads
+    variance over the band (0.019, 0.19, 0.49, 0.64, 0.76, 1.35, 1.34, 1.82 mm for the default bands and german-low), so a band entry reads
     as the band's amplitude factor relative to the nominal spectrum. Values beyond the bounds are clipped.
 
     ## Rewards
@@ -116,7 +128,7 @@ class TrackMaintenanceEnv(gym.Env):
     `RewardFn` (argument `reward_fn`); any callable with the same keyword signature returning
     `(total, terms)` can replace it. The terms are in `info` (`reward_cost`, `reward_comfort`,
     `reward_safety`) with `maintenance_cost_eur`, the cost breakdown `cost`, `carbody_acceleration_max`
-    [m/s^2], `unloading_ratio_max`, `contact_lost`, the solver `summary`, `speed_kmh`,
+    [m/s^2], `unloading_ratio_max`, `contact_lost`, the solver `summary`, `speed_kmh`, `resolved_wavelength_min_m`,
     `band_rms_true_mm` (before the maintenance) and `band_rms_true_after_mm`, `action`, `scenario`,
     `passage`, `solver_failed`, `failure_reason`. No wall-clock time is put in `info`.
 
@@ -137,8 +149,9 @@ class TrackMaintenanceEnv(gym.Env):
     - the track condition per band: post-maintenance quality `q ~ LogNormal(log 0.6, 0.25)`, years since the
       band was last treated `age ~ U(0, 5)`, growth rate `b = b_nominal * LogNormal(0, 0.3)` (b_nominal 0.3 /yr
       below 1 m, 0.2 /yr for 1-25 m, 0.12 /yr for 25-70 m, 0.08 /yr beyond), and amplitude factor
-      `c = q * exp(b * age)` relative to the nominal spectrum (median about 1.1, 5-95 % about 0.6-2.0; the German
-      high-interference spectrum corresponds to c = 1.64);
+      `c = q * exp(b * age)` relative to the nominal spectrum (median about 0.9, 5-95 % about 0.5-2.1; the German
+      high-interference spectrum corresponds to c = 1.64, and the nominal D1 standard deviation of about 1.1 mm is
+      inside the EN 13848-5 alert range for 230-300 km/h);
     - a fresh irregularity sample of the nominal spectrum over the full band (random phases on a long
       periodic grid, `tbi_env.irregularity.sample_spectrum`) covering the whole wheel path, with the
       band amplitudes multiplied by `c`;
@@ -160,7 +173,7 @@ class TrackMaintenanceEnv(gym.Env):
     | `spectrum` | `"german-low"` | nominal PSD (`tbi_env.irregularity.spectrum_names()`) |
     | `speed_range_kmh` | `[200.0, 400.0]` | train-speed range [km/h] |
     | `passages` | `1` | passages (decisions) per episode |
-    | `dt` | `None` | solver time step [s]; `None`: `min(dt_max, lmin / (steps_per_wavelength * v))` of the model's solver settings, fixed per speed |
+    | `dt` | `5e-4` | fixed solver time step [s]; the input is anti-aliased to `lambda >= v * dt * steps_per_wavelength`. `None`: `min(dt_max, lmin / (steps_per_wavelength * v))` per speed, no cut-off |
     | `contact_loss` | `True` | allow wheel-rail separation in the solver |
     | `sample_dx_m` | `0.05` | spacing of the irregularity grid [m] (<= lmin / 2) |
     | `observation_noise` | `0.0` | relative std of the band-RMS measurement noise [1] |
@@ -178,10 +191,11 @@ class TrackMaintenanceEnv(gym.Env):
     **Hooks** (on `env.unwrapped`; none of them touches the env's random generator): `bands`, `n_bands`,
     `spectral_sample` (the current `SpectralSample`, before the decision), `speed_kmh`, `scenario_id`,
     `band_rms_true_mm`, `band_condition` (amplitude factors vs nominal), `years_since_treated`,
-    `treated_sample(action)` (the `SpectralSample` after an action), `band_component(band_index, method)`
-    (the `Profile` of one band after one method; the treated profile of an action is the sum of its band
-    components), `passage_kwargs()` (the exact keyword arguments besides `irregularity` that `step`
-    passes to `tbi_env.simulate`), `reward_from_summary(summary, action)` (`(reward, terms)` exactly as
+    `treated_sample(action)` (the `SpectralSample` after an action, full band), `band_component(band_index,
+    method)` (the anti-aliased `Profile` of one band after one method), `passage_profile(action)` (the
+    `Profile` `step` simulates: the left-to-right sum of the band components, bit for bit),
+    `passage_kwargs()` (the exact keyword arguments besides `irregularity` that `step` passes to
+    `tbi_env.simulate`), `resolved_wavelength_min_m(speed_kmh=None)`, `reward_from_summary(summary, action)` (`(reward, terms)` exactly as
     `step` computes them), `residual_factor(method, wavelength_m)`, `decode_observation(obs)`,
     `carbody_acceleration_limit`, `unloading_ratio_limit`, `treated_length_m`, `irregularity_window`.
 
@@ -200,7 +214,7 @@ class TrackMaintenanceEnv(gym.Env):
         spectrum: str = "german-low",
         speed_range_kmh: Sequence[float] = (200.0, 400.0),
         passages: int = 1,
-        dt: float | None = None,
+        dt: float | None = 5e-4,
         contact_loss: bool = True,
         sample_dx_m: float = 0.05,
         observation_noise: float = 0.0,
@@ -404,8 +418,15 @@ class TrackMaintenanceEnv(gym.Env):
 
     @property
     def scenario_id(self) -> ScenarioId:
+        """The current scenario (split, index, version); ``.to_dict()`` gives it as a dict."""
         self._require_reset()
         return self._scenario
+
+    @property
+    def passage(self) -> int:
+        """Index of the next passage in the episode (0-based; equals ``passages`` once the episode ended)."""
+        self._require_reset()
+        return int(self._passage)
 
     @property
     def band_rms_true_mm(self) -> np.ndarray:
@@ -441,9 +462,13 @@ class TrackMaintenanceEnv(gym.Env):
         return self._sample.scaled(factors) if factors else self._sample
 
     def band_component(self, band_index: int, method: int):
-        """``Profile`` of band ``band_index`` after ``method`` (0 leave, 1 grind, 2 tamp) [m].
+        """``Profile`` of band ``band_index`` after ``method`` (0 leave, 1 grind, 2 tamp) [m], **anti-aliased**.
 
-        The treated profile of an action is the sum over bands ``k`` of ``band_component(k, action[k])``.
+        Only the band's wavelengths the solver resolves at the next passage's speed are kept
+        (``lambda >= resolved_wavelength_min_m()``); a band entirely below that cut-off gives a zero profile.
+        All components share the x grid of the irregularity window, and the profile ``step`` passes to
+        ``tbi_env.simulate`` is exactly ``band_component(0, a[0]).r + band_component(1, a[1]).r + ...``
+        summed left to right in band order (bit for bit).
         """
         self._require_reset()
         if isinstance(band_index, bool) or not isinstance(band_index, (int, np.integer)) or not (
@@ -453,7 +478,11 @@ class TrackMaintenanceEnv(gym.Env):
         if isinstance(method, bool) or not isinstance(method, (int, np.integer)) or not 0 <= method < len(METHODS):
             raise ValueError(f"method must be 0 (leave), 1 (grind) or 2 (tamp), got {method!r}")
         band = self._bands[band_index]
-        part = self._sample.restricted(band)
+        lam_c = self.resolved_wavelength_min_m()
+        if band[1] <= lam_c:  # nothing of this band is resolved: zero profile on the window grid
+            x = self._sample.x
+            return Profile(x=x, r=np.zeros_like(x), band=band, spectrum=self._spectrum_name)
+        part = self._sample.restricted((max(band[0], lam_c), band[1]))
         if method != LEAVE:
             part = part.scaled(
                 {
@@ -464,11 +493,42 @@ class TrackMaintenanceEnv(gym.Env):
             )
         return part.profile()
 
+    def passage_profile(self, action: Any):
+        """The ``Profile`` ``step`` passes to ``tbi_env.simulate`` for ``action`` (treated and anti-aliased) [m].
+
+        It is the left-to-right sum of :meth:`band_component` over the bands, with ``band`` metadata
+        ``(resolved_wavelength_min_m(), bands[-1][1])``.
+        """
+        self._require_reset()
+        a = self._action_codec.decode(action)
+        r = None
+        for k, m in enumerate(a):
+            c = self.band_component(k, int(m)).r
+            r = c if r is None else r + c
+        band = (self.resolved_wavelength_min_m(), self._bands[-1][1])
+        return Profile(x=self._sample.x, r=r, band=band, spectrum=self._spectrum_name)
+
     def cost_breakdown(self, action: Any) -> dict[str, float]:
         """Cost breakdown of an action [EUR] (see `MaintenanceModel.cost_eur`)."""
         return self.maintenance.cost_eur(self._action_codec.decode(action), self._treated_length)
 
     # ----------------------------------------------------------------------------------- solver
+    def resolved_wavelength_min_m(self, speed_kmh: float | None = None) -> float:
+        """Shortest wavelength passed to the solver [m] at ``speed_kmh`` (default: the next passage's speed).
+
+        ``lambda_c = v * dt * n`` with ``n`` the model's ``solver.steps_per_wavelength`` (anti-aliasing: the solver
+        gets at least n time steps per wavelength), and never below the first band's lower edge. With ``dt=None``
+        the step itself resolves the first band, so ``lambda_c = bands[0][0]``.
+        """
+        if speed_kmh is None:
+            self._require_reset()
+            speed_kmh = self._speed_kmh
+        lam0 = self._bands[0][0]
+        if self._dt is None:
+            return float(lam0)
+        lam_c = (float(speed_kmh) / 3.6) * self._dt * float(self._model_cfg.solver.steps_per_wavelength)
+        return float(max(lam0, lam_c))
+
     def _resolved_dt(self, speed_kmh: float) -> float:
         if self._dt is not None:
             return self._dt
@@ -501,9 +561,11 @@ class TrackMaintenanceEnv(gym.Env):
         bad = [k for k in _SUMMARY_KEYS if k not in summary]
         if bad:
             return None, None, f"solver summary lacks {bad}"
-        nonfinite = [k for k, v in summary.items() if isinstance(v, float) and not math.isfinite(v)]
+        nonfinite = [k for k in _SUMMARY_KEYS[:2] if not math.isfinite(float(summary[k]))]
         if nonfinite:
             return None, None, f"non-finite solver output: {nonfinite}"
+        # other undefined entries (e.g. a maximum over an empty set) become None: JSON-able and == comparable
+        summary = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in summary.items()}
         return res, summary, ""
 
     # ----------------------------------------------------------------------------------- reward
@@ -613,7 +675,7 @@ class TrackMaintenanceEnv(gym.Env):
         treated = self.treated_sample(a)
         rms_after = np.asarray(treated.band_rms(self._bands), dtype=float)
         cost = self.maintenance.cost_eur(a, self._treated_length)
-        profile = treated.profile()
+        profile = self.passage_profile(a)
         speed = float(self._speed_kmh)
         result, summary, failure = self._run_passage(profile)
         reward, terms = self._reward(cost["maintenance_cost_eur"], summary)
@@ -629,6 +691,7 @@ class TrackMaintenanceEnv(gym.Env):
                 "contact_lost": False if failed else bool(summary["contact_lost"]),
                 "summary": {} if failed else summary,
                 "speed_kmh": speed,
+                "resolved_wavelength_min_m": self.resolved_wavelength_min_m(),
                 "band_rms_true_mm": 1e3 * rms_before,
                 "band_rms_true_after_mm": 1e3 * rms_after,
                 "action": [int(v) for v in a],
