@@ -25,7 +25,7 @@ hours per scenario. The oracle uses the **linearity of the contact-preserving sy
    optimal over all ``3**n`` actions (``proven=True``); if the cap ``max_full_solves`` is hit it is the best
    found (``proven=False``).
 4. **Verification.** The chosen action is re-solved with the full nonlinear solver on exactly the profile
-   ``env.step`` builds (``treated_sample(action).profile()``), and the superposition error (linear
+   ``env.step`` passes to the solver (``passage_profile(action)``), and the superposition error (linear
    prediction vs full solve) of its reward is recorded. The benchmark then
    runs the chosen action through the real ``env.step`` like every other policy.
 
@@ -122,11 +122,12 @@ def _profile_like(p, r):
     return dataclasses.replace(p, r=np.asarray(r, dtype=float))
 
 
-def band_responses(env) -> BandResponses:
+def band_responses(env, *, keep_histories: bool = False) -> BandResponses:
     """Linear solves of the smooth track and of every band component after every method.
 
     ``env`` must have been reset to the scenario (the oracle reads ``passage_kwargs()`` and
-    ``band_component(b, m)`` of the current state).
+    ``band_component(b, m)`` of the current state). ``keep_histories`` keeps every full history (for
+    :func:`superposed_summary`; memory: 25 solves x 7 histories).
     """
     from tbi_env import simulate
 
@@ -149,7 +150,7 @@ def band_responses(env) -> BandResponses:
 
     base = vec(res0)
     hists: dict = {"base": hist(res0), "on_bridge": on, "static_wheel_loads": np.asarray(res0.static_wheel_loads),
-                   "central_vehicle": cv}
+                   "central_vehicle": cv, "base_summary": res0.summary()}
     delta = np.empty((nb, 3, base.size))
     n_solves = 1
     for b in range(nb):
@@ -159,57 +160,96 @@ def band_responses(env) -> BandResponses:
             if res.time.shape != res0.time.shape or not np.array_equal(res.on_bridge, res0.on_bridge):
                 raise RuntimeError("band responses do not share the time grid of the smooth solve (superposition impossible)")
             delta[b, m] = vec(res) - base
-            h = hist(res)
-            hists[(b, m)] = {k: h[k] - hists["base"][k] for k in _HIST_KEYS}
+            if keep_histories:
+                h = hist(res)
+                hists[(b, m)] = {k: h[k] - hists["base"][k] for k in _HIST_KEYS}
     return BandResponses(base=base, delta=delta, n_t=int(res0.time.size), static_on=static_on,
                          n_linear_solves=n_solves, histories=hists)
 
 
-def screen_actions(br: BandResponses, actions: np.ndarray | None = None) -> dict[str, np.ndarray]:
-    """Superposed reward-relevant summary values for every action (vectorised).
+def _prune(br: BandResponses) -> tuple[np.ndarray, np.ndarray]:
+    """Indices of the car body and contact entries that can hold an extreme for *some* action (exact).
+
+    Entry ``j`` of any action lies in ``[lo_j, hi_j] = base_j + sum_b [min_m, max_m] delta[b, m, j]``.
+    Car body: every action's ``max_j |a_j|`` is at least ``T = max_j L_j`` (``L_j`` the least ``|a|`` in the
+    interval), so entries whose largest possible ``|a|`` is below ``T`` are never the maximum. Contact:
+    with ``g = F / P0`` every action's ``min_j g_j`` is at most ``T = min_j hi_j``, so entries with
+    ``lo_j > T`` are never the minimum. The kept entries give the same extremes for every action.
+    """
+    nt = br.n_t
+    lo = br.base + br.delta.min(axis=1).sum(axis=0)
+    hi = br.base + br.delta.max(axis=1).sum(axis=0)
+    a_lo, a_hi = lo[:nt], hi[:nt]
+    least = np.where((a_lo <= 0) & (a_hi >= 0), 0.0, np.minimum(np.abs(a_lo), np.abs(a_hi)))
+    most = np.maximum(np.abs(a_lo), np.abs(a_hi))
+    keep_a = np.flatnonzero(most >= least.max())
+    inv = 1.0 / br.static_on
+    g_lo, g_hi = lo[nt:] * inv, hi[nt:] * inv
+    keep_f = np.flatnonzero(g_lo <= g_hi.min()) if g_lo.size else np.zeros(0, dtype=np.int64)
+    return keep_a, keep_f
+
+
+def screen_actions(br: BandResponses, actions: np.ndarray | None = None, *, prune: bool = True) -> dict[str, np.ndarray]:
+    """Superposed reward-relevant summary values for every action (vectorised, exact).
 
     Returns
     -------
     dict with ``actions`` (n_a, n_bands), ``carbody_acceleration_max`` (n_a,) [m/s²],
-    ``unloading_ratio_max`` (n_a,) [-], ``contact_force_min`` (n_a,) [N], ``contact_lost`` (n_a,) bool —
-    the values :func:`~tbi_env.physics.results.summarize` gives for the superposed linear response.
+    ``unloading_ratio_max`` (n_a,) [-], ``load_ratio_min`` (n_a,) [-] (smallest F / P0 on the bridge),
+    ``contact_lost`` (n_a,) bool — the values
+    :func:`~tbi_env.physics.results.summarize` gives for the superposed linear response
+    (``unloading_ratio_max = 1 - min F/P0``, ``contact_lost = min F <= 0``). ``prune`` drops the entries
+    that cannot hold an extreme for any action (:func:`_prune`; exact, only faster).
     """
     nb = br.n_bands
     if actions is None:
         actions = all_actions(nb)
     actions = np.asarray(actions, dtype=np.int64)
     nt = br.n_t
-    inv_p0 = 1.0 / br.static_on
+    if prune:
+        ka, kf = _prune(br)
+    else:
+        ka, kf = np.arange(nt), np.arange(br.base.size - nt)
+    inv = 1.0 / br.static_on[kf]
+    # scaled, pruned layout: [car body (ka), contact force / P0 (kf)]
+    base = np.r_[br.base[:nt][ka], br.base[nt:][kf] * inv]
+    delta = np.concatenate([br.delta[:, :, :nt][:, :, ka], br.delta[:, :, nt:][:, :, kf] * inv], axis=2)
+    na = ka.size
     n_a = actions.shape[0]
     cb = np.empty(n_a)
-    ur = np.empty(n_a)
-    fmin = np.empty(n_a)
-    # group actions by their first half of bands: block sums are shared
+    gmin = np.empty(n_a)
     h = nb // 2
-    key_a = actions[:, :h] @ (3 ** np.arange(h)[::-1]) if h else np.zeros(n_a, dtype=np.int64)
+    wa = 3 ** np.arange(h)[::-1]
+    key_a = actions[:, :h] @ wa if h else np.zeros(n_a, dtype=np.int64)
+    # all sums over the second half of the bands, once: (3**(nb-h), q)
+    tails = all_actions(nb - h) if nb - h else np.zeros((1, 0), dtype=np.int64)
+    wb = 3 ** np.arange(nb - h)[::-1]
+    sum_b = np.zeros((tails.shape[0], base.size))
+    for j, b in enumerate(range(h, nb)):
+        sum_b += delta[b, tails[:, j]]
+    key_b = actions[:, h:] @ wb if nb - h else np.zeros(n_a, dtype=np.int64)
     order = np.argsort(key_a, kind="stable")
     starts = np.flatnonzero(np.r_[True, np.diff(key_a[order]) != 0])
     ends = np.r_[starts[1:], n_a]
-    for s, e in zip(starts, ends, strict=True):
-        idx = order[s:e]
+    for s_, e in zip(starts, ends, strict=True):
+        idx = order[s_:e]
         a0 = actions[idx[0], :h]
-        part_a = br.base + (br.delta[np.arange(h), a0].sum(axis=0) if h else 0.0)  # (q,)
-        tail = actions[idx, h:]  # (k, nb - h)
-        tot = part_a[None, :] + br.delta[np.arange(h, nb)[None, :], tail].sum(axis=1)  # (k, q)
-        cb[idx] = np.max(np.abs(tot[:, :nt]), axis=1)
-        F = tot[:, nt:]
-        if F.shape[1]:
-            fmin[idx] = F.min(axis=1)
-            ur[idx] = np.max(1.0 - F * inv_p0[None, :], axis=1)
+        part_a = base + (delta[np.arange(h), a0].sum(axis=0) if h else 0.0)  # (q,)
+        tot = part_a[None, :] + sum_b[key_b[idx]]  # (k, q)
+        cb[idx] = np.max(np.abs(tot[:, :na]), axis=1) if na else 0.0
+        if kf.size:
+            g = tot[:, na:]
+            gmin[idx] = g.min(axis=1)
         else:
-            fmin[idx] = np.nan
-            ur[idx] = np.nan
+            gmin[idx] = np.nan
     return {
         "actions": actions,
         "carbody_acceleration_max": cb,
-        "unloading_ratio_max": ur,
-        "contact_force_min": fmin,
-        "contact_lost": fmin <= 0.0,
+        "unloading_ratio_max": 1.0 - gmin,
+        "load_ratio_min": gmin,
+        "contact_lost": gmin <= 0.0,
+        "n_entries_kept": int(na + kf.size),
+        "n_entries": int(br.base.size),
     }
 
 
@@ -218,6 +258,8 @@ def superposed_summary(br: BandResponses, action: Sequence[int]) -> dict[str, An
     from tbi_env.physics.results import summarize
 
     h = br.histories
+    if (0, 0) not in h:
+        raise ValueError("superposed_summary needs band_responses(..., keep_histories=True)")
     tot = {k: h["base"][k] + sum(h[(b, int(m))][k] for b, m in enumerate(action)) for k in _HIST_KEYS}
     return summarize(on_bridge=h["on_bridge"], static_wheel_loads=h["static_wheel_loads"],
                      central_vehicle=h["central_vehicle"], **tot)
@@ -294,6 +336,13 @@ def _full_solve_reward(env, profile, action) -> tuple[float, dict | None]:
     return float(r), summary
 
 
+def _passage_profile(u, action):
+    a = np.asarray(action, dtype=np.int64)
+    if hasattr(u, "passage_profile"):
+        return u.passage_profile(a)
+    return u.treated_sample(a).profile()
+
+
 def _fallback_search(env, t0, reason: str) -> OracleResult:
     """When a linear solve fails: the best of a small candidate set by full solves (not proven)."""
     u = env.unwrapped
@@ -306,7 +355,7 @@ def _fallback_search(env, t0, reason: str) -> OracleResult:
             cands.append(a)
     best = None
     for a in cands:
-        r, _ = _full_solve_reward(env, u.treated_sample(a).profile(), a)
+        r, _ = _full_solve_reward(env, _passage_profile(u, a), a)
         if best is None or r > best[1]:
             best = (tuple(int(x) for x in a), r)
     return OracleResult(action=best[0], reward=best[1], predicted_reward=float("nan"), superposition_error=float("nan"),
@@ -336,24 +385,23 @@ def oracle_search(env, *, max_full_solves: int = 64, log=None) -> OracleResult:
     scr = screen_actions(br)
     actions = scr["actions"]
     n_a = actions.shape[0]
-    template = superposed_summary(br, np.zeros(br.n_bands, dtype=np.int64))
+    template = dict(br.histories["base_summary"])
 
-    def reward_of(cb, ur, fmin, lost, a):
+    def reward_of(cb, ur, lost, a):
         s = dict(template)
-        s.update(carbody_acceleration_max=float(cb), unloading_ratio_max=float(ur), contact_force_min=float(fmin),
-                 contact_lost=bool(lost))
+        s.update(carbody_acceleration_max=float(cb), unloading_ratio_max=float(ur), contact_lost=bool(lost))
         return float(u.reward_from_summary(s, a)[0])
 
     lost = scr["contact_lost"]
-    lin = np.array([reward_of(scr["carbody_acceleration_max"][i], scr["unloading_ratio_max"][i],
-                              scr["contact_force_min"][i], lost[i], actions[i]) for i in range(n_a)])
+    lin = np.array([reward_of(scr["carbody_acceleration_max"][i], scr["unloading_ratio_max"][i], lost[i], actions[i])
+                    for i in range(n_a)])
     # proven upper bound for contact-losing candidates: unloading ratio exactly 1, no car body acceleration
     ub = lin.copy()
     for i in np.flatnonzero(lost):
-        ub[i] = reward_of(0.0, 1.0, 0.0, True, actions[i])
+        ub[i] = reward_of(0.0, 1.0, True, actions[i])
 
-    def profile_of(a):  # exactly the profile env.step builds (one synthesis of the treated sample)
-        return u.treated_sample(np.asarray(a, dtype=np.int64)).profile()
+    def profile_of(a):  # exactly the profile env.step passes to the solver
+        return _passage_profile(u, a)
 
     sel = select_best(lin, lost, ub, lambda i: _full_solve_reward(env, profile_of(actions[i]), actions[i])[0],
                       max_full_solves=max_full_solves)
@@ -525,12 +573,12 @@ def superposition_check(env_kwargs=None, *, scenarios=range(3), n_actions: int =
         u = env.unwrapped
         for k in scenarios:
             env.reset(options={"scenario": int(k), "split": split})
-            br = band_responses(env)
+            br = band_responses(env, keep_histories=True)
             acts = np.vstack([np.zeros(u.n_bands, dtype=np.int64), rng.integers(0, 3, size=(n_actions, u.n_bands))])
             kw = _passage_kwargs(env)
             for a in acts:
                 s_sup = superposed_summary(br, a)
-                prof = u.treated_sample(a).profile()
+                prof = _passage_profile(u, a)
                 s_lin = simulate(**kw, irregularity=prof, contact_loss=False).summary()
                 s_full = simulate(**kw, irregularity=prof, contact_loss=True).summary()
                 for key in keys:

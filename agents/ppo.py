@@ -247,15 +247,31 @@ def make_eval_vec_env(
     env_kwargs: Mapping[str, Any] | None = None,
     monitor_dir=None,
     info_keywords: Sequence[str] = INFO_KEYWORDS,
+    n_envs: int = 1,
+    subproc: bool = True,
 ):
-    """One-env ``DummyVecEnv`` cycling the fixed ``scenarios`` of ``split`` (for the EvalCallback)."""
-    from stable_baselines3.common.vec_env import DummyVecEnv
+    """Vec env for the EvalCallback: ``n_envs`` envs, env ``i`` cycling its own contiguous share of ``scenarios``.
 
-    mpath = None
-    if monitor_dir is not None:
-        Path(monitor_dir).mkdir(parents=True, exist_ok=True)
-        mpath = str(Path(monitor_dir) / "eval")
-    return DummyVecEnv([_EnvFactory(env_kwargs, info_keywords, mpath, scenarios=scenarios, split=split)])
+    SB3's ``evaluate_policy`` runs ``n_eval_episodes // n_envs`` episodes in each env; with
+    ``n_eval_episodes = len(scenarios)`` and shares of equal length, every evaluation covers every
+    scenario exactly once. ``len(scenarios)`` must therefore be a multiple of ``n_envs``.
+    """
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    scen = [int(k) for k in scenarios]
+    if not isinstance(n_envs, int) or n_envs < 1:
+        raise ValueError(f"n_envs must be an int >= 1, got {n_envs!r}")
+    if not scen or len(scen) % n_envs:
+        raise ValueError(f"the number of evaluation scenarios ({len(scen)}) must be a positive multiple of n_envs ({n_envs})")
+    share = len(scen) // n_envs
+    fns = []
+    for i in range(n_envs):
+        mpath = None
+        if monitor_dir is not None:
+            Path(monitor_dir).mkdir(parents=True, exist_ok=True)
+            mpath = str(Path(monitor_dir) / f"eval_{i}")
+        fns.append(_EnvFactory(env_kwargs, info_keywords, mpath, scenarios=scen[i * share:(i + 1) * share], split=split))
+    return SubprocVecEnv(fns) if subproc and n_envs > 1 else DummyVecEnv(fns)
 
 
 # --------------------------------------------------------------------------------------------------

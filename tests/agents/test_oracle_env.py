@@ -32,13 +32,13 @@ def test_oracle__equals_brute_force_over_all_9_actions(env, k):
     res = oracle_search(env)
     best = max(brute, key=lambda a: brute[a][0])
     assert res.action == best
-    assert res.reward == pytest.approx(brute[best][0], rel=1e-12)
+    assert res.reward == brute[best][0]  # the same solve as env.step, bit for bit
     assert res.proven and res.n_candidates == 9 and res.n_linear_solves == 1 + 3 * 2
 
 
 def test_superposition__matches_full_solves_where_contact_is_kept(env):
     env.reset(options={"scenario": 2, "split": "validation"})
-    br = band_responses(env)
+    br = band_responses(env, keep_histories=True)
     scr = screen_actions(br)
     u = env.unwrapped
     brute = _full_rewards(env, "validation", 2)

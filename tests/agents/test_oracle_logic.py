@@ -30,8 +30,13 @@ def test_screen_actions__equals_brute_force_superposition(nb):
         F = tot[nt:]
         assert s["carbody_acceleration_max"][i] == pytest.approx(np.abs(tot[:nt]).max(), rel=1e-12)
         assert s["unloading_ratio_max"][i] == pytest.approx(np.max((p0 - F) / p0), rel=1e-12)
-        assert s["contact_force_min"][i] == pytest.approx(F.min(), rel=1e-12, abs=1e-6)
+        assert s["load_ratio_min"][i] == pytest.approx(np.min(F / p0), rel=1e-12, abs=1e-12)
         assert s["contact_lost"][i] == (F.min() <= 0)
+    # pruning keeps the extremes exactly
+    full = screen_actions(br, prune=False)
+    for key in ("carbody_acceleration_max", "unloading_ratio_max", "load_ratio_min"):
+        np.testing.assert_array_equal(s[key], full[key])
+    assert s["n_entries_kept"] <= s["n_entries"]
     assert s["contact_lost"].any() or nb < 3  # the made-up forces do go negative for some actions
 
 
