@@ -90,6 +90,7 @@ def main(argv=None) -> int:
     ap.add_argument("--tol", type=float, default=0.05, help="relative tolerance for the supported dt (default 5 %%)")
     ap.add_argument("--quick", action="store_true", help="1 band (1-30 m), dts 1e-3 5e-4 2.5e-4 1e-4, no mesh study")
     ap.add_argument("--no-elements", action="store_true", help="skip the element-length study")
+    ap.add_argument("--window-margin", type=float, default=None, help="override solver.window_margin [m]")
     args = ap.parse_args(argv)
     if len(args.bands) % 2:
         ap.error("--bands takes pairs LMIN LMAX")
@@ -99,7 +100,10 @@ def main(argv=None) -> int:
     if args.quick:
         bands, dts, args.no_elements = [(1.0, 30.0)], [1e-3, 5e-4, 2.5e-4, 1e-4], True
     model = tbi_env.load_model(args.model)
-    model = dataclasses.replace(model, solver=dataclasses.replace(model.solver, dt_min=min(min(dts), model.solver.dt_min)))
+    sol = dataclasses.replace(model.solver, dt_min=min(min(dts), model.solver.dt_min))
+    if args.window_margin is not None:
+        sol = dataclasses.replace(sol, window_margin=args.window_margin)
+    model = dataclasses.replace(model, solver=sol)
     opts = RunOptions(seed=args.seed, model=model)
     report = {"model": args.model, "seed": args.seed, "spectrum": opts.spectrum, "tol": args.tol, "cases": []}
     for band in bands:

@@ -104,7 +104,7 @@ def plot(results: dict[tuple[float, Band], list[dict]], speeds: Sequence[float],
             ax = axes[i][j]
             ours = [_cell(key, factor, results[(v, b)]) for b in bands]
             mean = np.array([o[0] for o in ours])
-            err = np.array([[o[0] - o[1] for o in ours], [o[2] - o[0] for o in ours]])
+            err = np.clip(np.array([[o[0] - o[1] for o in ours], [o[2] - o[0] for o in ours]]), 0.0, None)
             paper = np.array(
                 [PAPER_TABLE1[b][v][i] if b in PAPER_TABLE1 and v in PAPER_TABLE1[b] else np.nan for b in bands]
             )

@@ -8,6 +8,7 @@
 """
 
 import dataclasses
+import warnings
 
 import numpy as np
 import pytest
@@ -86,7 +87,10 @@ JUMP_CASE = dict(speed_kmh=325.0, band=(0.1, 30.0), seed=1, spectrum="german-hig
 
 @pytest.fixture(scope="module")
 def jump_pair():
-    return (tbi_env.simulate(contact_loss=True, **JUMP_CASE), tbi_env.simulate(contact_loss=False, **JUMP_CASE))
+    # dt = 0.25 ms under-resolves the 0.1 m waves (aliased): irrelevant for the contact law checked here
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        return (tbi_env.simulate(contact_loss=True, **JUMP_CASE), tbi_env.simulate(contact_loss=False, **JUMP_CASE))
 
 
 def test_contact_loss__force_never_tensile_and_linear_case_has_tension(jump_pair):
