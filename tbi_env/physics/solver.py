@@ -214,7 +214,7 @@ def block_symv2(MD, ML, CD, CL, w1, w2, out, lo, hi):  # pragma: no cover - numb
             out[o + i] = s
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath={"contract"})
 def fast_solve(FD, y, lo, hi):  # pragma: no cover - numba
     """Solve L Lᵀ x = y in place on blocks lo..hi of a ghost-padded vector (block b at 4(b+1)).
 
@@ -437,7 +437,7 @@ def solve_contact(W, Wc, g0, active, contact_loss, F):  # pragma: no cover - num
 
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath={"contract"})
 def passage_kernel(FD, TM, TC, btype, rail_pos, x_nodes, node_block, Ginv,
                    Mv, Cv, Avinv, gv, c_veh, c_dof, Hc, body_local, cidx, pres,
                    kH, contact_loss, x0w, speed, dt, n_steps, rr, coef,
