@@ -17,11 +17,16 @@ import sys
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("model", help="show the model parameters (TOML) or derived data",
-                       description="Print a model as TOML or its derived data as JSON.")
+    p = sub.add_parser(
+        "model",
+        help="show the model parameters (TOML) or derived data",
+        description="Print a model as TOML or its derived data as JSON.",
+    )
     p.add_argument("--model", default=None, help="preset name or (partial) TOML file (default paper)")
     p.add_argument("--show", action="store_true", help="print the model as TOML (default)")
-    p.add_argument("--info", action="store_true", help="print derived data (frequencies, loads, DOFs) as JSON")
+    p.add_argument(
+        "--info", action="store_true", help="print derived data (frequencies, loads, DOFs) as JSON"
+    )
     p.set_defaults(func=run)
 
 

@@ -26,16 +26,27 @@ def _dt(text: str):
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("simulate", help="simulate one train passage over the bridge",
-                       description="Simulate one passage (paper model by default) and print its summary.")
+    p = sub.add_parser(
+        "simulate",
+        help="simulate one train passage over the bridge",
+        description="Simulate one passage (paper model by default) and print its summary.",
+    )
     p.add_argument("--speed", type=float, default=300.0, help="train speed [km/h] (default 300)")
-    p.add_argument("--band", type=float, nargs=2, metavar=("LMIN", "LMAX"), default=None,
-                   help="irregularity wavelength band [m] (default: smooth rail)")
+    p.add_argument(
+        "--band",
+        type=float,
+        nargs=2,
+        metavar=("LMIN", "LMAX"),
+        default=None,
+        help="irregularity wavelength band [m] (default: smooth rail)",
+    )
     p.add_argument("--seed", type=int, default=None, help="seed of the generated irregularity")
     p.add_argument("--spectrum", default="german-low", help="irregularity spectrum (default german-low)")
     p.add_argument("--smooth", action="store_true", help="smooth rail (ignores --band)")
     p.add_argument("--no-contact-loss", action="store_true", help="linear contact spring, tension allowed")
-    p.add_argument("--dt", type=_dt, default=None, help="time step [s] or 'auto' (default: the solver default)")
+    p.add_argument(
+        "--dt", type=_dt, default=None, help="time step [s] or 'auto' (default: the solver default)"
+    )
     p.add_argument("--model", default=None, help="model preset name or (partial) TOML file (default paper)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--plot", default=None, metavar="PNG", help="draw the time histories to this PNG")
@@ -50,9 +61,15 @@ def run(args) -> int:
     seed = args.seed
     if band is not None and seed is None:
         raise ValueError("--band needs --seed (randomness is always explicit)")
-    res = tbi_env.simulate(speed_kmh=args.speed, band=band, seed=seed if band is not None else None,
-                           model=args.model, dt=DEFAULT_DT if args.dt is None else args.dt,
-                           contact_loss=not args.no_contact_loss, spectrum=args.spectrum)
+    res = tbi_env.simulate(
+        speed_kmh=args.speed,
+        band=band,
+        seed=seed if band is not None else None,
+        model=args.model,
+        dt=DEFAULT_DT if args.dt is None else args.dt,
+        contact_loss=not args.no_contact_loss,
+        spectrum=args.spectrum,
+    )
     summ = res.summary()
     if args.plot:
         plot_passage(res, args.plot)

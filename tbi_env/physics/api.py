@@ -56,7 +56,9 @@ def _check_band(band: Any) -> tuple[float, float] | None:
     try:
         lo, hi = (float(b) for b in band)
     except (TypeError, ValueError):
-        raise ValueError(f"band = {band!r} is invalid; expected (lambda_min, lambda_max) in m or None") from None
+        raise ValueError(
+            f"band = {band!r} is invalid; expected (lambda_min, lambda_max) in m or None"
+        ) from None
     if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 < lo < hi <= 1e4):
         raise ValueError(f"band = {band!r} is invalid; valid: 0 < lambda_min < lambda_max <= 1e4 m")
     return lo, hi
@@ -73,7 +75,9 @@ def passage_geometry(model: ModelConfig, speed: float, dt: float) -> tuple[np.nd
     if n_steps < 1:
         raise ValueError(f"the passage has no time steps (t_end = {t_end} s); check line.start/end_distance")
     if n_steps > MAX_STEPS:
-        raise ValueError(f"dt = {dt} s gives {n_steps} steps for this passage; valid: at most {MAX_STEPS} steps")
+        raise ValueError(
+            f"dt = {dt} s gives {n_steps} steps for this passage; valid: at most {MAX_STEPS} steps"
+        )
     return x0w, n_steps
 
 
@@ -90,11 +94,20 @@ def resolve_dt(dt: float | str, speed: float, lambda_min: float | None, model: M
     return validate_dt(dt)
 
 
-def simulate(speed_kmh: float = 300.0, band: tuple[float, float] | None = None, seed: int | None = None, *,
-             irregularity: Any = None, model: ModelConfig | str | Path | None = None,
-             dt: float | str = DEFAULT_DT, contact_loss: bool = True, spectrum: Any = "german-low",
-             rng: np.random.Generator | None = None, record_every: int | None = None,
-             method: str = "fast") -> PassageResult:
+def simulate(
+    speed_kmh: float = 300.0,
+    band: tuple[float, float] | None = None,
+    seed: int | None = None,
+    *,
+    irregularity: Any = None,
+    model: ModelConfig | str | Path | None = None,
+    dt: float | str = DEFAULT_DT,
+    contact_loss: bool = True,
+    spectrum: Any = "german-low",
+    rng: np.random.Generator | None = None,
+    record_every: int | None = None,
+    method: str = "fast",
+) -> PassageResult:
     """Simulate one passage of the train over the bridge.
 
     Parameters
@@ -144,8 +157,10 @@ def simulate(speed_kmh: float = 300.0, band: tuple[float, float] | None = None, 
     if prof is None and band is not None:
         if rng is None:
             if seed is None:
-                raise ValueError("band is set but neither seed nor rng is given; pass seed=<int> or "
-                                 "rng=np.random.default_rng(...) (randomness is always injected)")
+                raise ValueError(
+                    "band is set but neither seed nor rng is given; pass seed=<int> or "
+                    "rng=np.random.default_rng(...) (randomness is always injected)"
+                )
             rng = np.random.default_rng(seed)
         elif seed is not None:
             raise ValueError("give either seed or rng, not both")
@@ -158,8 +173,10 @@ def simulate(speed_kmh: float = 300.0, band: tuple[float, float] | None = None, 
     xw = x0w[None, :] + speed * (np.arange(n_steps + 1) * dt_v)[:, None]  # (n_steps+1, n_w) [m]
     if prof is not None:
         if prof.x[0] > x_lo + 1e-9 or prof.x[-1] < x_hi - 1e-9:
-            raise ValueError(f"irregularity covers x in [{prof.x[0]:g}, {prof.x[-1]:g}] m but the wheel path "
-                             f"needs [{x_lo:g}, {x_hi:g}] m")
+            raise ValueError(
+                f"irregularity covers x in [{prof.x[0]:g}, {prof.x[-1]:g}] m but the wheel path "
+                f"needs [{x_lo:g}, {x_hi:g}] m"
+            )
         r = np.asarray(prof(xw), dtype=float)
     else:
         r = np.zeros_like(xw)
@@ -167,29 +184,50 @@ def simulate(speed_kmh: float = 300.0, band: tuple[float, float] | None = None, 
         warnings.warn(
             f"dt = {dt_v:g} s under-resolves the shortest wavelength {lam_min:g} m at {v_kmh:g} km/h: "
             f"{lam_min / (speed * dt_v):.2g} steps per wavelength (< {m.solver.steps_per_wavelength:g}); "
-            "use dt='auto' or a smaller dt", UnderResolvedWarning, stacklevel=2)
+            "use dt='auto' or a smaller dt",
+            UnderResolvedWarning,
+            stacklevel=2,
+        )
     asm = _solver.assembled(m, dt_v)
     if method == "fast":
-        out = _solver.run_passage(asm, speed=speed, x0w=x0w, n_steps=n_steps, r=r, contact_loss=bool(contact_loss),
-                                  record_every=rec)
+        out = _solver.run_passage(
+            asm, speed=speed, x0w=x0w, n_steps=n_steps, r=r, contact_loss=bool(contact_loss), record_every=rec
+        )
     elif method == "reference":
         from tbi_env.physics.reference import reference_passage
 
-        out = reference_passage(m, dt=dt_v, speed=speed, x0w=x0w, n_steps=n_steps, r=r,
-                                contact_loss=bool(contact_loss), record_every=rec)
+        out = reference_passage(
+            m,
+            dt=dt_v,
+            speed=speed,
+            x0w=x0w,
+            n_steps=n_steps,
+            r=r,
+            contact_loss=bool(contact_loss),
+            record_every=rec,
+        )
     else:
         raise ValueError(f"method = {method!r} is invalid; valid: 'fast', 'reference'")
     wx = xw[out.record_steps]
     on_bridge = (wx >= 0.0) & (wx <= m.bridge.length)
-    return PassageResult(time=out.time, bridge_displacement=out.bridge_displacement,
-                         bridge_acceleration=out.bridge_acceleration, rail_acceleration=out.rail_acceleration,
-                         rail_bridge_displacement=out.rail_bridge_displacement,
-                         carbody_acceleration=out.carbody_acceleration, contact_force=out.contact_force,
-                         separation=out.separation, wheel_x=wx, on_bridge=on_bridge,
-                         static_wheel_loads=asm.train.static_wheel_loads.copy(), speed=speed, dt=dt_v,
-                         contact_loss=bool(contact_loss), model_name=m.name,
-                         info={"n_steps": n_steps, "n_dof": asm.structure.n_dof + asm.train.n_dof,
-                               "lambda_min": lam_min})
+    return PassageResult(
+        time=out.time,
+        bridge_displacement=out.bridge_displacement,
+        bridge_acceleration=out.bridge_acceleration,
+        rail_acceleration=out.rail_acceleration,
+        rail_bridge_displacement=out.rail_bridge_displacement,
+        carbody_acceleration=out.carbody_acceleration,
+        contact_force=out.contact_force,
+        separation=out.separation,
+        wheel_x=wx,
+        on_bridge=on_bridge,
+        static_wheel_loads=asm.train.static_wheel_loads.copy(),
+        speed=speed,
+        dt=dt_v,
+        contact_loss=bool(contact_loss),
+        model_name=m.name,
+        info={"n_steps": n_steps, "n_dof": asm.structure.n_dof + asm.train.n_dof, "lambda_min": lam_min},
+    )
 
 
 def model_info(model: ModelConfig | str | Path | None = None) -> dict[str, Any]:

@@ -98,17 +98,32 @@ class TenDofVehicle:
         o = "vehicle"
         if self.kind != "ten_dof":
             _fail(o, "kind", self.kind, "'ten_dof' for TenDofVehicle")
-        for f in ("length", "body_mass", "body_pitch_inertia", "bogie_mass", "bogie_pitch_inertia",
-                  "wheelset_mass", "primary_stiffness", "secondary_stiffness", "bogie_half_spacing",
-                  "wheelbase_half"):
+        for f in (
+            "length",
+            "body_mass",
+            "body_pitch_inertia",
+            "bogie_mass",
+            "bogie_pitch_inertia",
+            "wheelset_mass",
+            "primary_stiffness",
+            "secondary_stiffness",
+            "bogie_half_spacing",
+            "wheelbase_half",
+        ):
             _pos(o, f, getattr(self, f))
         for f in ("primary_damping", "secondary_damping"):
             _nonneg(o, f, getattr(self, f))
         if self.wheelbase_half >= self.bogie_half_spacing:
-            _fail(o, "wheelbase_half", self.wheelbase_half, f"(0, bogie_half_spacing={self.bogie_half_spacing})")
+            _fail(
+                o, "wheelbase_half", self.wheelbase_half, f"(0, bogie_half_spacing={self.bogie_half_spacing})"
+            )
         if self.bogie_half_spacing + self.wheelbase_half > self.length / 2:
-            _fail(o, "bogie_half_spacing", self.bogie_half_spacing,
-                  f"bogie_half_spacing + wheelbase_half <= length/2 = {self.length / 2}")
+            _fail(
+                o,
+                "bogie_half_spacing",
+                self.bogie_half_spacing,
+                f"bogie_half_spacing + wheelbase_half <= length/2 = {self.length / 2}",
+            )
 
     @property
     def n_dof(self) -> int:
@@ -184,7 +199,11 @@ class MovingForceVehicle:
 
 
 Vehicle = TenDofVehicle | SprungMassVehicle | MovingForceVehicle
-VEHICLE_KINDS = {"ten_dof": TenDofVehicle, "sprung_mass": SprungMassVehicle, "moving_force": MovingForceVehicle}
+VEHICLE_KINDS = {
+    "ten_dof": TenDofVehicle,
+    "sprung_mass": SprungMassVehicle,
+    "moving_force": MovingForceVehicle,
+}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -197,7 +216,11 @@ class TrainConfig:
     def __post_init__(self) -> None:
         if not isinstance(self.vehicle, TenDofVehicle | SprungMassVehicle | MovingForceVehicle):
             raise ValueError(f"train.vehicle = {self.vehicle!r} is invalid; expected a vehicle dataclass")
-        if isinstance(self.n_vehicles, bool) or not isinstance(self.n_vehicles, int) or not 1 <= self.n_vehicles <= 100:
+        if (
+            isinstance(self.n_vehicles, bool)
+            or not isinstance(self.n_vehicles, int)
+            or not 1 <= self.n_vehicles <= 100
+        ):
             _fail("train", "n_vehicles", self.n_vehicles, "integer in [1, 100]")
 
     @property
@@ -258,7 +281,9 @@ class SpanConfig:
 
     def frequency_hz(self, n: int = 1) -> float:
         """Closed-form n-th natural frequency (n²π/2L²)·√(EI/m) [Hz]."""
-        return n * n * math.pi / (2 * self.length**2) * math.sqrt(self.bending_stiffness / self.mass_per_length)
+        return (
+            n * n * math.pi / (2 * self.length**2) * math.sqrt(self.bending_stiffness / self.mass_per_length)
+        )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -284,8 +309,11 @@ class BridgeConfig:
             if not isinstance(s, SpanConfig):
                 _fail("bridge", "spans", s, "SpanConfig entries")
         rm = self.rayleigh_modes
-        if (len(rm) != 2 or any(isinstance(n, bool) or not isinstance(n, int) or n < 1 for n in rm)
-                or rm[0] == rm[1]):
+        if (
+            len(rm) != 2
+            or any(isinstance(n, bool) or not isinstance(n, int) or n < 1 for n in rm)
+            or rm[0] == rm[1]
+        ):
             _fail("bridge", "rayleigh_modes", rm, "two different positive integers")
 
     @property
@@ -359,7 +387,9 @@ class SolverConfig:
     steps_per_wavelength: float = 10.0  # [-] time steps per shortest wavelength (auto dt and warning)
     gravity: float = GRAVITY  # [m/s²]
     record_every: int = 1  # [-] record every k-th step in the histories
-    window_margin: float = 60.0  # [m] integrate the line only up to this distance ahead of the bridge end / front wheel
+    window_margin: float = (
+        60.0  # [m] integrate the line only up to this distance ahead of the bridge end / front wheel
+    )
 
     def __post_init__(self) -> None:
         _pos("solver", "element_length", self.element_length, 10.0)
@@ -370,7 +400,11 @@ class SolverConfig:
         _pos("solver", "steps_per_wavelength", self.steps_per_wavelength, 1e4)
         _pos("solver", "gravity", self.gravity, 100.0)
         _pos("solver", "window_margin", self.window_margin)
-        if isinstance(self.record_every, bool) or not isinstance(self.record_every, int) or self.record_every < 1:
+        if (
+            isinstance(self.record_every, bool)
+            or not isinstance(self.record_every, int)
+            or self.record_every < 1
+        ):
             _fail("solver", "record_every", self.record_every, "integer >= 1")
 
 
@@ -392,11 +426,19 @@ class ModelConfig:
     solver: SolverConfig = field(default_factory=SolverConfig)
 
     def __post_init__(self) -> None:
-        for name, cls in (("train", TrainConfig), ("rail", RailConfig), ("rail_bed", RailBedConfig),
-                          ("bridge", BridgeConfig), ("line", LineConfig), ("contact", ContactConfig),
-                          ("solver", SolverConfig)):
+        for name, cls in (
+            ("train", TrainConfig),
+            ("rail", RailConfig),
+            ("rail_bed", RailBedConfig),
+            ("bridge", BridgeConfig),
+            ("line", LineConfig),
+            ("contact", ContactConfig),
+            ("solver", SolverConfig),
+        ):
             if not isinstance(getattr(self, name), cls):
-                raise ValueError(f"model.{name} = {getattr(self, name)!r} is invalid; expected {cls.__name__}")
+                raise ValueError(
+                    f"model.{name} = {getattr(self, name)!r} is invalid; expected {cls.__name__}"
+                )
 
     # ---- derived geometry ----
     @property
@@ -414,10 +456,16 @@ class ModelConfig:
         """Resolved embankment lengths before and after the bridge [m]."""
         ln = self.line
         span = self.train_wheel_span
-        before = (ln.start_distance + span + ln.rail_end_margin if ln.embankment_before == "auto"
-                  else float(ln.embankment_before))
-        after = (max(ln.end_distance + span, 0.0) + ln.rail_end_margin if ln.embankment_after == "auto"
-                 else float(ln.embankment_after))
+        before = (
+            ln.start_distance + span + ln.rail_end_margin
+            if ln.embankment_before == "auto"
+            else float(ln.embankment_before)
+        )
+        after = (
+            max(ln.end_distance + span, 0.0) + ln.rail_end_margin
+            if ln.embankment_after == "auto"
+            else float(ln.embankment_after)
+        )
         return before, after
 
     # ---- (de)serialisation ----
@@ -489,8 +537,12 @@ def _train_wheel_offsets(train: TrainConfig) -> list[float]:
     v = train.vehicle
     if isinstance(v, TenDofVehicle):
         a = v.length / 2
-        local = [-(a - v.bogie_half_spacing - v.wheelbase_half), -(a - v.bogie_half_spacing + v.wheelbase_half),
-                 -(a + v.bogie_half_spacing - v.wheelbase_half), -(a + v.bogie_half_spacing + v.wheelbase_half)]
+        local = [
+            -(a - v.bogie_half_spacing - v.wheelbase_half),
+            -(a - v.bogie_half_spacing + v.wheelbase_half),
+            -(a + v.bogie_half_spacing - v.wheelbase_half),
+            -(a + v.bogie_half_spacing + v.wheelbase_half),
+        ]
     else:
         local = [0.0]
     out = []
@@ -514,7 +566,11 @@ def _merge(base: dict[str, Any], over: dict[str, Any], where: str) -> dict[str, 
         if k not in base:
             raise ValueError(f"{where}.{k} is not a model parameter; valid keys: {sorted(base)}")
         if isinstance(v, dict) and isinstance(base[k], dict):
-            if where == "model.train" and k == "vehicle" and v.get("kind", base[k]["kind"]) != base[k]["kind"]:
+            if (
+                where == "model.train"
+                and k == "vehicle"
+                and v.get("kind", base[k]["kind"]) != base[k]["kind"]
+            ):
                 out[k] = v  # a different vehicle kind replaces the table
             else:
                 out[k] = _merge(base[k], v, f"{where}.{k}")

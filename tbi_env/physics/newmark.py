@@ -32,35 +32,60 @@ class NewmarkCoefficients:
     def __post_init__(self) -> None:
         validate_dt(self.dt)
         if not (0.0 < self.beta <= 0.5) or not (0.0 < self.gamma <= 1.0):
-            raise ValueError(f"Newmark beta = {self.beta}, gamma = {self.gamma} invalid; valid: 0<beta<=0.5, 0<gamma<=1")
+            raise ValueError(
+                f"Newmark beta = {self.beta}, gamma = {self.gamma} invalid; valid: 0<beta<=0.5, 0<gamma<=1"
+            )
         if 2 * self.beta < self.gamma:
-            raise ValueError(f"Newmark beta = {self.beta} < gamma/2 = {self.gamma / 2}: only conditionally stable; "
-                             "valid: 2·beta >= gamma >= 1/2")
+            raise ValueError(
+                f"Newmark beta = {self.beta} < gamma/2 = {self.gamma / 2}: only conditionally stable; "
+                "valid: 2·beta >= gamma >= 1/2"
+            )
 
     @property
     def a(self) -> tuple[float, ...]:
         """(a0, a1, a2, a3, a4, a5, a6, a7)."""
         b, g, dt = self.beta, self.gamma, self.dt
-        return (1 / (b * dt * dt), g / (b * dt), 1 / (b * dt), 1 / (2 * b) - 1, g / b - 1,
-                dt / 2 * (g / b - 2), dt * (1 - g), g * dt)
+        return (
+            1 / (b * dt * dt),
+            g / (b * dt),
+            1 / (b * dt),
+            1 / (2 * b) - 1,
+            g / b - 1,
+            dt / 2 * (g / b - 2),
+            dt * (1 - g),
+            g * dt,
+        )
 
 
 def validate_dt(dt: float, name: str = "dt") -> float:
     """Return ``dt`` as float; ValueError unless finite and in [DT_ABS_MIN, DT_ABS_MAX] s."""
     if isinstance(dt, bool) or not isinstance(dt, int | float | np.floating):
-        raise ValueError(f"{name} = {dt!r} is invalid; valid: 'auto' or a number of seconds in "
-                         f"[{DT_ABS_MIN:g}, {DT_ABS_MAX:g}]")
+        raise ValueError(
+            f"{name} = {dt!r} is invalid; valid: 'auto' or a number of seconds in "
+            f"[{DT_ABS_MIN:g}, {DT_ABS_MAX:g}]"
+        )
     dt = float(dt)
     if not math.isfinite(dt) or not (DT_ABS_MIN <= dt <= DT_ABS_MAX):
-        raise ValueError(f"{name} = {dt!r} s is invalid; valid range [{DT_ABS_MIN:g}, {DT_ABS_MAX:g}] s "
-                         "(average-acceleration Newmark is unconditionally stable, but larger steps cannot "
-                         "represent the wheel-rail dynamics)")
+        raise ValueError(
+            f"{name} = {dt!r} s is invalid; valid range [{DT_ABS_MIN:g}, {DT_ABS_MAX:g}] s "
+            "(average-acceleration Newmark is unconditionally stable, but larger steps cannot "
+            "represent the wheel-rail dynamics)"
+        )
     return dt
 
 
-def integrate_linear(M: np.ndarray, C: np.ndarray, K: np.ndarray, force: Callable[[float], np.ndarray],
-                     u0: np.ndarray, v0: np.ndarray, dt: float, n_steps: int,
-                     beta: float = 0.25, gamma: float = 0.5) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def integrate_linear(
+    M: np.ndarray,
+    C: np.ndarray,
+    K: np.ndarray,
+    force: Callable[[float], np.ndarray],
+    u0: np.ndarray,
+    v0: np.ndarray,
+    dt: float,
+    n_steps: int,
+    beta: float = 0.25,
+    gamma: float = 0.5,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Integrate M ü + C u̇ + K u = f(t) for a small dense system.
 
     Parameters
@@ -84,7 +109,9 @@ def integrate_linear(M: np.ndarray, C: np.ndarray, K: np.ndarray, force: Callabl
     Ainv = np.linalg.inv(K + a0 * M + a1 * C)
     for i in range(n_steps):
         t1 = (i + 1) * dt
-        rhs = force(t1) + M @ (a0 * u[i] + a2 * v[i] + a3 * acc[i]) + C @ (a1 * u[i] + a4 * v[i] + a5 * acc[i])
+        rhs = (
+            force(t1) + M @ (a0 * u[i] + a2 * v[i] + a3 * acc[i]) + C @ (a1 * u[i] + a4 * v[i] + a5 * acc[i])
+        )
         u[i + 1] = Ainv @ rhs
         acc[i + 1] = a0 * (u[i + 1] - u[i]) - a2 * v[i] - a3 * acc[i]
         v[i + 1] = v[i] + a6 * acc[i] + a7 * acc[i + 1]

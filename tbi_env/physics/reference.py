@@ -40,8 +40,17 @@ def _rail_rows(st, x: np.ndarray) -> sp.csr_matrix:
     return sp.csr_matrix((vals, (rows, cols)), shape=(len(x), st.n_dof))
 
 
-def reference_passage(model: ModelConfig, *, dt: float, speed: float, x0w: np.ndarray, n_steps: int,
-                      r: np.ndarray, contact_loss: bool, record_every: int = 1) -> KernelOutput:
+def reference_passage(
+    model: ModelConfig,
+    *,
+    dt: float,
+    speed: float,
+    x0w: np.ndarray,
+    n_steps: int,
+    r: np.ndarray,
+    contact_loss: bool,
+    record_every: int = 1,
+) -> KernelOutput:
     """Integrate one passage with the sparse re-assemble-and-solve baseline (same inputs as
     :func:`tbi_env.physics.solver.run_passage`)."""
     st = assemble(model)
@@ -144,6 +153,14 @@ def reference_passage(model: ModelConfig, *, dt: float, speed: float, x0w: np.nd
             record(k, step, Q)
             k += 1
     steps = np.arange(n_rec) * record_every
-    return KernelOutput(time=steps * dt, bridge_displacement=o["bd"], bridge_acceleration=o["ba"],
-                        rail_acceleration=o["ra"], rail_bridge_displacement=o["rel"], carbody_acceleration=o_cb,
-                        contact_force=o_F, separation=o_sep, record_steps=steps)
+    return KernelOutput(
+        time=steps * dt,
+        bridge_displacement=o["bd"],
+        bridge_acceleration=o["ba"],
+        rail_acceleration=o["ra"],
+        rail_bridge_displacement=o["rel"],
+        carbody_acceleration=o_cb,
+        contact_force=o_F,
+        separation=o_sep,
+        record_steps=steps,
+    )

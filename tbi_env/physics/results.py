@@ -12,10 +12,19 @@ from typing import Any
 import numpy as np
 
 
-def summarize(*, bridge_displacement: np.ndarray, bridge_acceleration: np.ndarray, rail_acceleration: np.ndarray,
-              carbody_acceleration: np.ndarray, contact_force: np.ndarray, on_bridge: np.ndarray,
-              static_wheel_loads: np.ndarray, rail_bridge_displacement: np.ndarray | None = None,
-              separation: np.ndarray | None = None, central_vehicle: int | None = None) -> dict[str, Any]:
+def summarize(
+    *,
+    bridge_displacement: np.ndarray,
+    bridge_acceleration: np.ndarray,
+    rail_acceleration: np.ndarray,
+    carbody_acceleration: np.ndarray,
+    contact_force: np.ndarray,
+    on_bridge: np.ndarray,
+    static_wheel_loads: np.ndarray,
+    rail_bridge_displacement: np.ndarray | None = None,
+    separation: np.ndarray | None = None,
+    central_vehicle: int | None = None,
+) -> dict[str, Any]:
     """Summary of a passage from its histories (plain floats / bools, SI units).
 
     Parameters
@@ -125,11 +134,17 @@ class PassageResult:
 
     def summary(self) -> dict[str, Any]:
         """See :func:`summarize`."""
-        out = summarize(bridge_displacement=self.bridge_displacement, bridge_acceleration=self.bridge_acceleration,
-                        rail_acceleration=self.rail_acceleration, carbody_acceleration=self.carbody_acceleration,
-                        contact_force=self.contact_force, on_bridge=self.on_bridge,
-                        static_wheel_loads=self.static_wheel_loads,
-                        rail_bridge_displacement=self.rail_bridge_displacement, separation=self.separation)
+        out = summarize(
+            bridge_displacement=self.bridge_displacement,
+            bridge_acceleration=self.bridge_acceleration,
+            rail_acceleration=self.rail_acceleration,
+            carbody_acceleration=self.carbody_acceleration,
+            contact_force=self.contact_force,
+            on_bridge=self.on_bridge,
+            static_wheel_loads=self.static_wheel_loads,
+            rail_bridge_displacement=self.rail_bridge_displacement,
+            separation=self.separation,
+        )
         out["speed_kmh"] = float(self.speed_kmh)
         out["dt"] = float(self.dt)
         return out

@@ -172,26 +172,35 @@ def block_solve(Dinv, B, y, lo, hi):  # pragma: no cover - numba
         if b > lo:
             p = o - 4
             for i in range(4):
-                t[i] = y[o + i] - (B[b, i, 0] * y[p] + B[b, i, 1] * y[p + 1] + B[b, i, 2] * y[p + 2]
-                                   + B[b, i, 3] * y[p + 3])
+                t[i] = y[o + i] - (
+                    B[b, i, 0] * y[p] + B[b, i, 1] * y[p + 1] + B[b, i, 2] * y[p + 2] + B[b, i, 3] * y[p + 3]
+                )
         else:
             for i in range(4):
                 t[i] = y[o + i]
         for i in range(4):
-            y[o + i] = Dinv[b, i, 0] * t[0] + Dinv[b, i, 1] * t[1] + Dinv[b, i, 2] * t[2] + Dinv[b, i, 3] * t[3]
+            y[o + i] = (
+                Dinv[b, i, 0] * t[0] + Dinv[b, i, 1] * t[1] + Dinv[b, i, 2] * t[2] + Dinv[b, i, 3] * t[3]
+            )
     # backward: x_b = Dinv_b^T (y_b - B_{b+1}^T x_{b+1})
     for b in range(hi, lo - 1, -1):
         o = 4 * b
         if b < hi:
             q = o + 4
             for i in range(4):
-                t[i] = y[o + i] - (B[b + 1, 0, i] * y[q] + B[b + 1, 1, i] * y[q + 1] + B[b + 1, 2, i] * y[q + 2]
-                                   + B[b + 1, 3, i] * y[q + 3])
+                t[i] = y[o + i] - (
+                    B[b + 1, 0, i] * y[q]
+                    + B[b + 1, 1, i] * y[q + 1]
+                    + B[b + 1, 2, i] * y[q + 2]
+                    + B[b + 1, 3, i] * y[q + 3]
+                )
         else:
             for i in range(4):
                 t[i] = y[o + i]
         for i in range(4):
-            y[o + i] = Dinv[b, 0, i] * t[0] + Dinv[b, 1, i] * t[1] + Dinv[b, 2, i] * t[2] + Dinv[b, 3, i] * t[3]
+            y[o + i] = (
+                Dinv[b, 0, i] * t[0] + Dinv[b, 1, i] * t[1] + Dinv[b, 2, i] * t[2] + Dinv[b, 3, i] * t[3]
+            )
 
 
 @njit(cache=True)
@@ -435,15 +444,57 @@ def solve_contact(W, Wc, g0, active, contact_loss, F):  # pragma: no cover - num
     return -2
 
 
-
-
 @njit(cache=True, fastmath={"contract"})
-def passage_kernel(FD, TM, TC, btype, rail_pos, x_nodes, node_block, Ginv,
-                   Mv, Cv, Avinv, gv, c_veh, c_dof, Hc, body_local, cidx, pres,
-                   kH, contact_loss, x0w, speed, dt, n_steps, rr, coef,
-                   u, v, a, uv, vv, av, Fall, active,
-                   mid_b, mid_r, rec_every, win_margin, bridge_len,
-                   o_bd, o_ba, o_ra, o_rel, o_cb, o_F, o_sep, limit_u, limit_F):  # pragma: no cover - numba
+def passage_kernel(
+    FD,
+    TM,
+    TC,
+    btype,
+    rail_pos,
+    x_nodes,
+    node_block,
+    Ginv,
+    Mv,
+    Cv,
+    Avinv,
+    gv,
+    c_veh,
+    c_dof,
+    Hc,
+    body_local,
+    cidx,
+    pres,
+    kH,
+    contact_loss,
+    x0w,
+    speed,
+    dt,
+    n_steps,
+    rr,
+    coef,
+    u,
+    v,
+    a,
+    uv,
+    vv,
+    av,
+    Fall,
+    active,
+    mid_b,
+    mid_r,
+    rec_every,
+    win_margin,
+    bridge_len,
+    o_bd,
+    o_ba,
+    o_ra,
+    o_rel,
+    o_cb,
+    o_F,
+    o_sep,
+    limit_u,
+    limit_F,
+):  # pragma: no cover - numba
     """Run the passage; state arrays are updated in place. Returns (status, step).
 
     Structure state u, v, a: ghost-padded block layout (block b at 4(b+1)); ``FD[b] = [Dinv_b, E_b,
@@ -570,8 +621,9 @@ def passage_kernel(FD, TM, TC, btype, rail_pos, x_nodes, node_block, Ginv,
                 for i in range(nd):
                     s = gv[k, i]
                     for m in range(nd):
-                        s += Mv[k, i, m] * (a0 * uv[k, m] + a2 * vv[k, m] + a3 * av[k, m]) \
-                            + Cv[k, i, m] * (a1 * uv[k, m] + a4 * vv[k, m] + a5 * av[k, m])
+                        s += Mv[k, i, m] * (a0 * uv[k, m] + a2 * vv[k, m] + a3 * av[k, m]) + Cv[k, i, m] * (
+                            a1 * uv[k, m] + a4 * vv[k, m] + a5 * av[k, m]
+                        )
                     bv[i] = s
                 for i in range(nd):
                     s = 0.0
@@ -777,8 +829,10 @@ def static_model(model: ModelConfig) -> StaticModel:
         Kd_pad, _ = to_blocks(st.K, lay, pad_diag=1.0)
         K_Dinv, K_B, status = block_cholesky(Kd_pad, KL)
         if status:
-            raise ValueError(f"model {model.name!r}: the structure stiffness is singular near block {status - 1} "
-                             "(check the supports and the rail bed)")
+            raise ValueError(
+                f"model {model.name!r}: the structure stiffness is singular near block {status - 1} "
+                "(check the supports and the rail bed)"
+            )
         nveh = model.train.n_vehicles
         nd = model.train.vehicle.n_dof
         Mv = np.zeros((nveh, nd, nd))
@@ -792,9 +846,32 @@ def static_model(model: ModelConfig) -> StaticModel:
         c_dof = (tr.wheel_dof % nd).astype(np.int64) if nd else np.zeros(0, dtype=np.int64)
         body_local = int(tr.body_dof[0] % nd) if nd and tr.body_dof[0] >= 0 else -1
         TM, TC, btype = block_types(row_blocks(MD, ML), row_blocks(CD, CL))
-        return StaticModel(TM=TM, TC=TC, btype=btype, model=model, structure=st, train=tr, layout=lay, MD=MD, ML=ML, CD=CD, CL=CL, KD=KD,
-                           KL=KL, K_Dinv=K_Dinv, K_B=K_B, rail_pos=lay.pos[st.rail_dof_flat], veh_nd=nd, Mv=Mv,
-                           Cv=Cv, Kv=Kv, gv=gv, c_veh=c_veh, c_dof=c_dof, body_local=body_local)
+        return StaticModel(
+            TM=TM,
+            TC=TC,
+            btype=btype,
+            model=model,
+            structure=st,
+            train=tr,
+            layout=lay,
+            MD=MD,
+            ML=ML,
+            CD=CD,
+            CL=CL,
+            KD=KD,
+            KL=KL,
+            K_Dinv=K_Dinv,
+            K_B=K_B,
+            rail_pos=lay.pos[st.rail_dof_flat],
+            veh_nd=nd,
+            Mv=Mv,
+            Cv=Cv,
+            Kv=Kv,
+            gv=gv,
+            c_veh=c_veh,
+            c_dof=c_dof,
+            body_local=body_local,
+        )
 
     return _cached(_STATIC_CACHE, model, build)
 
@@ -812,7 +889,9 @@ def assembled(model: ModelConfig, dt: float) -> Assembled:
         AD[pad // BS, pad % BS, pad % BS] = 1.0
         Dinv, B, status = block_cholesky(AD, AL)
         if status:
-            raise ValueError(f"model {model.name!r}: effective matrix not positive definite near block {status - 1}")
+            raise ValueError(
+                f"model {model.name!r}: effective matrix not positive definite near block {status - 1}"
+            )
         Ginv = np.empty((len(sm.rail_pos), len(sm.rail_pos)))
         _rail_inverse_block_kernel(Dinv, B, sm.rail_pos, Ginv)
         Av = sm.Kv + a0 * sm.Mv + a1 * sm.Cv
@@ -823,8 +902,18 @@ def assembled(model: ModelConfig, dt: float) -> Assembled:
             for d in range(nc):
                 if sm.c_veh[c] == sm.c_veh[d]:
                     Hc[c, d] = Avinv[sm.c_veh[c], sm.c_dof[c], sm.c_dof[d]]
-        return Assembled(model=model, dt=dt, sm=sm, coef=co, Dinv=Dinv, B=B, Ginv=Ginv,
-                         Avinv=np.ascontiguousarray(Avinv), Hc=Hc, FD=fast_factor_arrays(Dinv, B))
+        return Assembled(
+            model=model,
+            dt=dt,
+            sm=sm,
+            coef=co,
+            Dinv=Dinv,
+            B=B,
+            Ginv=Ginv,
+            Avinv=np.ascontiguousarray(Avinv),
+            Hc=Hc,
+            FD=fast_factor_arrays(Dinv, B),
+        )
 
     return _cached(_DYN_CACHE, (model, float(dt)), build)
 
@@ -862,7 +951,7 @@ def static_equilibrium(sm: StaticModel, x_w: np.ndarray, r_w: np.ndarray) -> dic
     Z = np.zeros((npad, nw))
     for j in range(nw):
         if on[j]:
-            d = sm.rail_pos[2 * e[j]:2 * e[j] + 4]
+            d = sm.rail_pos[2 * e[j] : 2 * e[j] + 4]
             cols[j, d] = N[j]
             z = cols[j].copy()
             block_solve(sm.K_Dinv, sm.K_B, z, 0, nb - 1)
@@ -927,8 +1016,17 @@ LIMIT_U = 10.0  # [m] an absurd displacement: the run diverged
 LIMIT_F_FACTOR = 1e4  # [-] times the largest static wheel load
 
 
-def run_passage(asm: Assembled, *, speed: float, x0w: np.ndarray, n_steps: int, r: np.ndarray,
-                contact_loss: bool, record_every: int = 1, window: bool = True) -> KernelOutput:
+def run_passage(
+    asm: Assembled,
+    *,
+    speed: float,
+    x0w: np.ndarray,
+    n_steps: int,
+    r: np.ndarray,
+    contact_loss: bool,
+    record_every: int = 1,
+    window: bool = True,
+) -> KernelOutput:
     """Integrate one passage with the fast kernel.
 
     Parameters
@@ -962,19 +1060,74 @@ def run_passage(asm: Assembled, *, speed: float, x0w: np.ndarray, n_steps: int, 
     pos = sm.layout.pos
     margin = float(asm.model.solver.window_margin) if window else -1.0
     status, step = passage_kernel(
-        asm.FD, sm.TM, sm.TC, sm.btype, sm.rail_pos + BS, st.x_nodes, sm.layout.node_block, asm.Ginv,
-        sm.Mv, sm.Cv, asm.Avinv, sm.gv, sm.c_veh, sm.c_dof, asm.Hc, sm.body_local, tr.contact_index,
-        tr.prescribed_force, float(asm.model.contact.hertz_stiffness), bool(contact_loss),
-        np.asarray(x0w, dtype=float), float(speed), float(asm.dt), int(n_steps), np.ascontiguousarray(r, dtype=float),
-        asm.coef, u, v, a, uv, vv, av, Fall, active, pos[st.mid_bridge_dof] + BS, pos[st.mid_rail_dof] + BS,
-        int(record_every), margin, float(asm.model.bridge.length),
-        out["bd"], out["ba"], out["ra"], out["rel"], o_cb, o_F, o_sep, LIMIT_U, limit_F)
+        asm.FD,
+        sm.TM,
+        sm.TC,
+        sm.btype,
+        sm.rail_pos + BS,
+        st.x_nodes,
+        sm.layout.node_block,
+        asm.Ginv,
+        sm.Mv,
+        sm.Cv,
+        asm.Avinv,
+        sm.gv,
+        sm.c_veh,
+        sm.c_dof,
+        asm.Hc,
+        sm.body_local,
+        tr.contact_index,
+        tr.prescribed_force,
+        float(asm.model.contact.hertz_stiffness),
+        bool(contact_loss),
+        np.asarray(x0w, dtype=float),
+        float(speed),
+        float(asm.dt),
+        int(n_steps),
+        np.ascontiguousarray(r, dtype=float),
+        asm.coef,
+        u,
+        v,
+        a,
+        uv,
+        vv,
+        av,
+        Fall,
+        active,
+        pos[st.mid_bridge_dof] + BS,
+        pos[st.mid_rail_dof] + BS,
+        int(record_every),
+        margin,
+        float(asm.model.bridge.length),
+        out["bd"],
+        out["ba"],
+        out["ra"],
+        out["rel"],
+        o_cb,
+        o_F,
+        o_sep,
+        LIMIT_U,
+        limit_F,
+    )
     if status == 1:
-        raise DivergenceError("TRBI time integration diverged: non-finite or absurd state", step=int(step),
-                              time=float(step * asm.dt))
+        raise DivergenceError(
+            "TRBI time integration diverged: non-finite or absurd state",
+            step=int(step),
+            time=float(step * asm.dt),
+        )
     if status == 2:
-        raise DivergenceError("TRBI contact problem could not be solved", step=int(step), time=float(step * asm.dt))
+        raise DivergenceError(
+            "TRBI contact problem could not be solved", step=int(step), time=float(step * asm.dt)
+        )
     steps = np.arange(n_rec) * record_every
-    return KernelOutput(time=steps * asm.dt, bridge_displacement=out["bd"], bridge_acceleration=out["ba"],
-                        rail_acceleration=out["ra"], rail_bridge_displacement=out["rel"],
-                        carbody_acceleration=o_cb, contact_force=o_F, separation=o_sep, record_steps=steps)
+    return KernelOutput(
+        time=steps * asm.dt,
+        bridge_displacement=out["bd"],
+        bridge_acceleration=out["ba"],
+        rail_acceleration=out["ra"],
+        rail_bridge_displacement=out["rel"],
+        carbody_acceleration=o_cb,
+        contact_force=o_F,
+        separation=o_sep,
+        record_steps=steps,
+    )

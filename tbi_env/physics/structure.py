@@ -35,18 +35,35 @@ from tbi_env.physics.config import ModelConfig
 
 def hermite_stiffness(EI: float, l: float) -> np.ndarray:
     """Element bending stiffness (4, 4) [N/m, N, N·m] for DOFs [w1, θ1, w2, θ2]."""
-    return EI / l**3 * np.array([[12.0, 6 * l, -12.0, 6 * l],
-                                 [6 * l, 4 * l * l, -6 * l, 2 * l * l],
-                                 [-12.0, -6 * l, 12.0, -6 * l],
-                                 [6 * l, 2 * l * l, -6 * l, 4 * l * l]])
+    return (
+        EI
+        / l**3
+        * np.array(
+            [
+                [12.0, 6 * l, -12.0, 6 * l],
+                [6 * l, 4 * l * l, -6 * l, 2 * l * l],
+                [-12.0, -6 * l, 12.0, -6 * l],
+                [6 * l, 2 * l * l, -6 * l, 4 * l * l],
+            ]
+        )
+    )
 
 
 def hermite_mass(m: float, l: float) -> np.ndarray:
     """Consistent element mass (4, 4) for a line density ``m`` [kg/m] (also ∫NᵀN·m dx)."""
-    return m * l / 420.0 * np.array([[156.0, 22 * l, 54.0, -13 * l],
-                                     [22 * l, 4 * l * l, 13 * l, -3 * l * l],
-                                     [54.0, 13 * l, 156.0, -22 * l],
-                                     [-13 * l, -3 * l * l, -22 * l, 4 * l * l]])
+    return (
+        m
+        * l
+        / 420.0
+        * np.array(
+            [
+                [156.0, 22 * l, 54.0, -13 * l],
+                [22 * l, 4 * l * l, 13 * l, -3 * l * l],
+                [54.0, 13 * l, 156.0, -22 * l],
+                [-13 * l, -3 * l * l, -22 * l, 4 * l * l],
+            ]
+        )
+    )
 
 
 def hermite_shape(xi: np.ndarray | float, l: float | np.ndarray) -> np.ndarray:
@@ -199,7 +216,9 @@ def assemble(model: ModelConfig) -> Structure:
     vc: list[np.ndarray] = []
     vk: list[np.ndarray] = []
 
-    def add(di: np.ndarray, dj: np.ndarray, Me: np.ndarray | None, Ce: np.ndarray | None, Ke: np.ndarray | None):
+    def add(
+        di: np.ndarray, dj: np.ndarray, Me: np.ndarray | None, Ce: np.ndarray | None, Ke: np.ndarray | None
+    ):
         keep_i = di >= 0
         keep_j = dj >= 0
         R, Cc = np.meshgrid(di, dj, indexing="ij")
@@ -250,9 +269,19 @@ def assemble(model: ModelConfig) -> Structure:
     mids = [(a + b) // 2 for a, b in span_ranges]
     mid_bridge = np.array([bw[s][mids[s] - span_ranges[s][0]] for s in range(len(spans))], dtype=np.int64)
     mid_rail = np.array([rail_dof[i, 0] for i in mids], dtype=np.int64)
-    return Structure(x_nodes=x_nodes, rail_dof=rail_dof, M=M, C=C, K=K, mid_bridge_dof=mid_bridge,
-                     mid_rail_dof=mid_rail, mid_x=x_nodes[mids], span_node_ranges=tuple(span_ranges),
-                     bridge_w_dof=tuple(bw), bridge_t_dof=tuple(bt))
+    return Structure(
+        x_nodes=x_nodes,
+        rail_dof=rail_dof,
+        M=M,
+        C=C,
+        K=K,
+        mid_bridge_dof=mid_bridge,
+        mid_rail_dof=mid_rail,
+        mid_x=x_nodes[mids],
+        span_node_ranges=tuple(span_ranges),
+        bridge_w_dof=tuple(bw),
+        bridge_t_dof=tuple(bt),
+    )
 
 
 def assemble_span(span, element_length: float) -> tuple[np.ndarray, np.ndarray]:

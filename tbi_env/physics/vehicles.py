@@ -24,8 +24,18 @@ from tbi_env.physics.config import (
     Vehicle,
 )
 
-TEN_DOF_NAMES = ("body_bounce", "body_pitch", "bogie1_bounce", "bogie1_pitch", "bogie2_bounce", "bogie2_pitch",
-                 "wheel1", "wheel2", "wheel3", "wheel4")
+TEN_DOF_NAMES = (
+    "body_bounce",
+    "body_pitch",
+    "bogie1_bounce",
+    "bogie1_pitch",
+    "bogie2_bounce",
+    "bogie2_pitch",
+    "wheel1",
+    "wheel2",
+    "wheel3",
+    "wheel4",
+)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -63,8 +73,20 @@ def _spring(n: int, i: int, coef_i: float, j: int, coef_j: float, k: float, K: n
 def ten_dof_matrices(v: TenDofVehicle, gravity: float = GRAVITY) -> VehicleMatrices:
     """10-DOF car: [y_c, θ_c, y_t1, θ_t1, y_t2, θ_t2, y_w1..y_w4] (front bogie/wheel first)."""
     n = 10
-    M = np.diag([v.body_mass, v.body_pitch_inertia, v.bogie_mass, v.bogie_pitch_inertia, v.bogie_mass,
-                 v.bogie_pitch_inertia, v.wheelset_mass, v.wheelset_mass, v.wheelset_mass, v.wheelset_mass])
+    M = np.diag(
+        [
+            v.body_mass,
+            v.body_pitch_inertia,
+            v.bogie_mass,
+            v.bogie_pitch_inertia,
+            v.bogie_mass,
+            v.bogie_pitch_inertia,
+            v.wheelset_mass,
+            v.wheelset_mass,
+            v.wheelset_mass,
+            v.wheelset_mass,
+        ]
+    )
     K = np.zeros((n, n))
     C = np.zeros((n, n))
     Lc, Lt = v.bogie_half_spacing, v.wheelbase_half
@@ -88,8 +110,16 @@ def ten_dof_matrices(v: TenDofVehicle, gravity: float = GRAVITY) -> VehicleMatri
     grav = -gravity * np.diag(M).copy()
     grav[[1, 3, 5]] = 0.0
     p0 = (v.body_mass / 4 + v.bogie_mass / 2 + v.wheelset_mass) * gravity
-    return VehicleMatrices(M=M, C=C, K=K, gravity=grav, wheel_dof=np.arange(6, 10), body_dof=0,
-                           static_wheel_loads=np.full(4, p0), prescribed_force=np.zeros(0))
+    return VehicleMatrices(
+        M=M,
+        C=C,
+        K=K,
+        gravity=grav,
+        wheel_dof=np.arange(6, 10),
+        body_dof=0,
+        static_wheel_loads=np.full(4, p0),
+        prescribed_force=np.zeros(0),
+    )
 
 
 def sprung_mass_matrices(v: SprungMassVehicle, gravity: float = GRAVITY) -> VehicleMatrices:
@@ -99,15 +129,30 @@ def sprung_mass_matrices(v: SprungMassVehicle, gravity: float = GRAVITY) -> Vehi
     K = v.stiffness * np.outer(b, b)
     C = v.damping * np.outer(b, b)
     grav = -gravity * np.array([v.mass, v.wheel_mass])
-    return VehicleMatrices(M=M, C=C, K=K, gravity=grav, wheel_dof=np.array([1]), body_dof=0,
-                           static_wheel_loads=np.array([(v.mass + v.wheel_mass) * gravity]),
-                           prescribed_force=np.zeros(0))
+    return VehicleMatrices(
+        M=M,
+        C=C,
+        K=K,
+        gravity=grav,
+        wheel_dof=np.array([1]),
+        body_dof=0,
+        static_wheel_loads=np.array([(v.mass + v.wheel_mass) * gravity]),
+        prescribed_force=np.zeros(0),
+    )
 
 
 def moving_force_matrices(v: MovingForceVehicle) -> VehicleMatrices:
     z = np.zeros((0, 0))
-    return VehicleMatrices(M=z, C=z, K=z, gravity=np.zeros(0), wheel_dof=np.zeros(0, dtype=int), body_dof=-1,
-                           static_wheel_loads=np.array([float(v.force)]), prescribed_force=np.array([float(v.force)]))
+    return VehicleMatrices(
+        M=z,
+        C=z,
+        K=z,
+        gravity=np.zeros(0),
+        wheel_dof=np.zeros(0, dtype=int),
+        body_dof=-1,
+        static_wheel_loads=np.array([float(v.force)]),
+        prescribed_force=np.array([float(v.force)]),
+    )
 
 
 def vehicle_matrices(v: Vehicle, gravity: float = GRAVITY) -> VehicleMatrices:
@@ -125,8 +170,12 @@ def uncoupled_frequencies_hz(v: TenDofVehicle) -> dict[str, float]:
     """Uncoupled frequencies √(K_dd/M_dd)/2π of body/bogie bounce and pitch [Hz] (others held fixed)."""
     m = ten_dof_matrices(v)
     f = np.sqrt(np.diag(m.K)[:6] / np.diag(m.M)[:6]) / (2 * np.pi)
-    return {"body_bounce": float(f[0]), "body_pitch": float(f[1]), "bogie_bounce": float(f[2]),
-            "bogie_pitch": float(f[3])}
+    return {
+        "body_bounce": float(f[0]),
+        "body_pitch": float(f[1]),
+        "bogie_bounce": float(f[2]),
+        "bogie_pitch": float(f[3]),
+    }
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -172,10 +221,10 @@ def train_matrices(train: TrainConfig, gravity: float = GRAVITY) -> TrainMatrice
     nw1 = train.vehicle.n_wheelsets
     for i in range(N):
         o = i * nv1
-        M[o:o + nv1, o:o + nv1] = vm.M
-        C[o:o + nv1, o:o + nv1] = vm.C
-        K[o:o + nv1, o:o + nv1] = vm.K
-        grav[o:o + nv1] = vm.gravity
+        M[o : o + nv1, o : o + nv1] = vm.M
+        C[o : o + nv1, o : o + nv1] = vm.C
+        K[o : o + nv1, o : o + nv1] = vm.K
+        grav[o : o + nv1] = vm.gravity
         body.append(o + vm.body_dof if vm.body_dof >= 0 else -1)
         for w in range(nw1):
             loads.append(vm.static_wheel_loads[w])
@@ -186,7 +235,14 @@ def train_matrices(train: TrainConfig, gravity: float = GRAVITY) -> TrainMatrice
                 contact_index.append(len(wheel_dof))
                 wheel_dof.append(o + vm.wheel_dof[w])
                 pres.append(0.0)
-    return TrainMatrices(M=M, C=C, K=K, gravity=grav, wheel_dof=np.array(wheel_dof, dtype=np.int64),
-                         contact_index=np.array(contact_index, dtype=np.int64),
-                         prescribed_force=np.array(pres, dtype=float), body_dof=np.array(body, dtype=np.int64),
-                         static_wheel_loads=np.array(loads, dtype=float))
+    return TrainMatrices(
+        M=M,
+        C=C,
+        K=K,
+        gravity=grav,
+        wheel_dof=np.array(wheel_dof, dtype=np.int64),
+        contact_index=np.array(contact_index, dtype=np.int64),
+        prescribed_force=np.array(pres, dtype=float),
+        body_dof=np.array(body, dtype=np.int64),
+        static_wheel_loads=np.array(loads, dtype=float),
+    )
