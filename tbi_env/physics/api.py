@@ -81,6 +81,17 @@ def passage_geometry(model: ModelConfig, speed: float, dt: float) -> tuple[np.nd
     return x0w, n_steps
 
 
+def irregularity_range(
+    model: ModelConfig | str | Path | None, speed_kmh: float, dt: float
+) -> tuple[float, float]:
+    """The x-range [m] an irregularity profile must cover for a passage at ``speed_kmh`` with step ``dt``
+    (the wheel path: rear wheelset at t = 0 to front wheelset at the last step)."""
+    m = load_model(model)
+    v = _check_speed(speed_kmh) / 3.6
+    x0w, n = passage_geometry(m, v, validate_dt(dt))
+    return float(x0w.min()), float(x0w.max() + v * n * dt)
+
+
 def resolve_dt(dt: float | str, speed: float, lambda_min: float | None, model: ModelConfig) -> float:
     """The time step [s]: a number is validated; "auto" gives
     min(dt_max, lambda_min / (steps_per_wavelength · v)), floored at dt_min (dt_max for a smooth rail)."""
@@ -262,6 +273,13 @@ def model_info(model: ModelConfig | str | Path | None = None) -> dict[str, Any]:
         "bridge_length_m": m.bridge.length,
         "embankment_lengths_m": [eb, ea],
         "rail_x_range_m": [float(st.x_nodes[0]), float(st.x_nodes[-1])],
+        # covers the wheel path at any speed and any valid dt (exact range: irregularity_range())
+        "irregularity_x_range_m": [
+            float(-m.line.start_distance - m.train_wheel_span) - 1.0,
+            float(-m.line.start_distance + m.train_wheel_span + m.bridge.length + m.line.end_distance)
+            + 1000.0 / 3.6 * (m.line.extra_time + 0.01)
+            + 1.0,
+        ],
         "n_rail_nodes": int(len(st.x_nodes)),
         "train_wheel_span_m": m.train_wheel_span,
         "vehicle": m.train.vehicle.name,

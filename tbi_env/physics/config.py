@@ -382,9 +382,9 @@ class SolverConfig:
     """
 
     element_length: float = 0.5  # [m] target rail/bridge element length
-    dt_max: float = 1e-3  # [s] cap of dt="auto" (the paper's step)
+    dt_max: float = 5e-4  # [s] cap of dt="auto" (H3's convergence study; the paper used 1e-3)
     dt_min: float = 1e-5  # [s] floor of dt="auto"
-    steps_per_wavelength: float = 10.0  # [-] time steps per shortest wavelength (auto dt and warning)
+    steps_per_wavelength: float = 20.0  # [-] time steps per shortest wavelength (auto dt and warning)
     gravity: float = GRAVITY  # [m/s²]
     record_every: int = 1  # [-] record every k-th step in the histories
     window_margin: float = (

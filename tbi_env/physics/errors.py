@@ -14,10 +14,18 @@ class DivergenceError(RuntimeError):
         Time of that step [s].
     """
 
-    def __init__(self, message: str, *, step: int, time: float) -> None:
+    def __init__(self, message: str, *, step: int = -1, time: float = float("nan")) -> None:
         super().__init__(f"{message} (step {step}, t = {time:.6g} s)")
+        self.message = message
         self.step = step
         self.time = time
+
+    def __reduce__(self):  # picklable across process pools
+        return (_rebuild_divergence, (self.message, self.step, self.time))
+
+
+def _rebuild_divergence(message: str, step: int, time: float) -> DivergenceError:
+    return DivergenceError(message, step=step, time=time)
 
 
 class UnderResolvedWarning(UserWarning):

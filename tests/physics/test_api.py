@@ -41,12 +41,18 @@ def test_user_irregularity__must_cover_the_wheel_path():
         tbi_env.simulate(speed_kmh=300.0, irregularity=p, model="small")
 
 
-def test_user_irregularity__equals_generated_with_same_profile():
-    m = tbi_env.load_model("small")
-    v = 300.0 / 3.6
-    x0w, n = api.passage_geometry(m, v, 0.002)
-    lo, hi = x0w.min() - 1.0, x0w.max() + v * n * 0.002 + 1.0
-    p = generate("german-low", length=hi - lo, dx=0.05, band=(2.0, 30.0), rng=np.random.default_rng(4), x0=lo)
+def test_user_irregularity__covering_the_published_range_runs():
+    lo, hi = api.irregularity_range("small", 300.0, 0.002)
+    glo, ghi = tbi_env.model_info("small")["irregularity_x_range_m"]
+    assert glo <= lo and hi <= ghi
+    p = generate(
+        "german-low",
+        length=hi - lo + 2.0,
+        dx=0.05,
+        band=(2.0, 30.0),
+        rng=np.random.default_rng(4),
+        x0=lo - 1.0,
+    )
     res = tbi_env.simulate(speed_kmh=300.0, irregularity=p, model="small", dt=0.002)
     assert (
         res.summary()["carbody_acceleration_max"]

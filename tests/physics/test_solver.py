@@ -122,10 +122,17 @@ def test_under_resolved_input__warns_once():
         tbi_env.simulate(speed_kmh=300.0, band=(5.0, 30.0), seed=1, model="small", dt="auto")
 
 
+def test_divergence_error__pickles():
+    import pickle
+
+    e = pickle.loads(pickle.dumps(DivergenceError("boom", step=3, time=0.5)))
+    assert isinstance(e, DivergenceError) and e.step == 3 and e.time == 0.5
+
+
 def test_dt_auto__resolves_shortest_wavelength_and_caps():
     m = tbi_env.load_model("paper")
     v = 300 / 3.6
-    assert api.resolve_dt("auto", v, 0.1, m) == pytest.approx(0.1 / (10 * v))
+    assert api.resolve_dt("auto", v, 0.1, m) == pytest.approx(0.1 / (m.solver.steps_per_wavelength * v))
     assert api.resolve_dt("auto", v, 30.0, m) == m.solver.dt_max
     assert api.resolve_dt("auto", v, None, m) == m.solver.dt_max
     assert api.resolve_dt("auto", v, 1e-4, m) == m.solver.dt_min
