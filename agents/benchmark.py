@@ -12,6 +12,9 @@ evaluation path, :mod:`agents.evaluation`). The benchmark prints a markdown tabl
 - ``benchmark.png`` — per-episode returns of each policy (box and points) with the mean and its CI.
 
 Columns: mean episode return with its 95 % percentile-bootstrap CI; interquartile mean (IQM) with its CI;
+the paired mean difference to do-nothing with its bootstrap CI (scenarios resampled, both policies on the
+same scenarios: the comparison common random numbers allow, far tighter than comparing the two marginal
+intervals when scenarios differ much in difficulty);
 the normalised score ``100 (R - R_do-nothing) / (R_oracle - R_do-nothing)`` of the mean returns, with a
 paired bootstrap CI (scenarios resampled jointly for the three policies); mean maintenance cost; and the
 rates (fraction of passages) of car body acceleration above the env's limit, of unloading ratio above the
@@ -40,7 +43,7 @@ from typing import Any
 import numpy as np
 
 from agents.evaluation import EpisodeRecord, SB3Policy, evaluate_policies, make_eval_env, write_csv
-from agents.stats import ConfidenceInterval, interquartile_mean, iqm_ci, mean_ci
+from agents.stats import ConfidenceInterval, iqm_ci, mean_ci, paired_difference_ci
 
 __all__ = [
     "PolicySummary",
@@ -66,6 +69,7 @@ class PolicySummary:
     mean_return: ConfidenceInterval
     iqm_return: ConfidenceInterval
     score: ConfidenceInterval | None  # normalised: do-nothing 0, oracle 100
+    vs_zero: ConfidenceInterval | None  # paired mean return difference to the zero anchor (do-nothing)
     mean_cost_eur: float
     carbody_rate: float  # fraction of passages with car body acceleration above the limit
     unloading_rate: float  # fraction of passages with unloading ratio above the limit
@@ -83,6 +87,7 @@ class PolicySummary:
             "mean_return": ci(self.mean_return),
             "iqm_return": ci(self.iqm_return),
             "score": ci(self.score),
+            "mean_return_minus_do_nothing_paired": ci(self.vs_zero),
             "mean_maintenance_cost_eur": self.mean_cost_eur,
             "carbody_acceleration_exceedance_rate": self.carbody_rate,
             "unloading_ratio_exceedance_rate": self.unloading_rate,
@@ -148,9 +153,11 @@ def summarize_records(
     for p, d in by.items():
         rs = [d[k] for k in ref]
         n_pass = int(sum(r.n_passages for r in rs))
-        score = None
+        score = vs_zero = None
         if zero in ret and hundred in ret:
             score = _score_ci(ret[p], ret[zero], ret[hundred], rng=rng, n_resamples=n_resamples)
+        if zero in ret:
+            vs_zero = paired_difference_ci(ret[p], ret[zero], rng=rng, n_resamples=n_resamples)
         out.append(
             PolicySummary(
                 policy=p,
@@ -158,6 +165,7 @@ def summarize_records(
                 mean_return=mean_ci(ret[p], rng=rng, n_resamples=n_resamples),
                 iqm_return=iqm_ci(ret[p], rng=rng, n_resamples=n_resamples),
                 score=score,
+                vs_zero=vs_zero,
                 mean_cost_eur=float(np.mean([r.maintenance_cost_eur for r in rs])),
                 carbody_rate=sum(r.carbody_exceedances for r in rs) / n_pass,
                 unloading_rate=sum(r.unloading_exceedances for r in rs) / n_pass,
@@ -173,15 +181,17 @@ def format_table(summaries: Sequence[PolicySummary], *, limits: Mapping[str, flo
     a_lim = "" if not limits else f" > {limits['carbody_acceleration_limit']:g} m/s²"
     u_lim = "" if not limits else f" > {limits['unloading_ratio_limit']:g}"
     head = (
-        "| policy | mean return [95 % CI] | IQM [95 % CI] | score (do-nothing 0, oracle 100) [95 % CI] "
+        "| policy | mean return [95 % CI] | IQM [95 % CI] | vs do-nothing, paired [95 % CI] "
+        "| score (do-nothing 0, oracle 100) [95 % CI] "
         f"| mean cost [EUR] | car body acc.{a_lim} | unloading ratio{u_lim} | wheel jump | n |"
     )
-    sep = "|" + "|".join(["---"] + ["---:"] * 8) + "|"
+    sep = "|" + "|".join(["---"] + ["---:"] * 9) + "|"
     rows = [head, sep]
     for s in summaries:
         score = "n/a" if s.score is None else f"{s.score.estimate:.1f} [{s.score.low:.1f}, {s.score.high:.1f}]"
+        vs = "n/a" if s.vs_zero is None else f"{s.vs_zero.estimate:+.3f} [{s.vs_zero.low:+.3f}, {s.vs_zero.high:+.3f}]"
         rows.append(
-            f"| {s.policy} | {s.mean_return.format('.3f')} | {s.iqm_return.format('.3f')} | {score} "
+            f"| {s.policy} | {s.mean_return.format('.3f')} | {s.iqm_return.format('.3f')} | {vs} | {score} "
             f"| {s.mean_cost_eur:,.0f} | {100 * s.carbody_rate:.1f} % | {100 * s.unloading_rate:.1f} % "
             f"| {100 * s.wheel_jump_rate:.1f} % | {s.n} |"
         )
@@ -241,12 +251,33 @@ def _parse_scenarios(text: str) -> list[int]:
     return out
 
 
+def env_fingerprint() -> str:
+    """Hash of the source and preset files of the solver and the env (``tbi_env/physics``, ``envs``, ``presets``).
+
+    Part of the cache keys: any change of the physics, the env or its presets invalidates cached grid-search
+    and oracle results.
+    """
+    import hashlib
+
+    import tbi_env
+
+    root = Path(tbi_env.__file__).resolve().parent
+    h = hashlib.sha256()
+    for sub in ("physics", "envs", "presets"):
+        for f in sorted((root / sub).rglob("*")):
+            if f.suffix in (".py", ".toml") and f.is_file():
+                h.update(str(f.relative_to(root)).encode())
+                h.update(f.read_bytes())
+    return h.hexdigest()[:12]
+
+
 def _cache_key(env_kwargs: Mapping[str, Any]) -> str:
     import hashlib
 
     from tbi_env.envs import scenarios as sc
 
-    blob = json.dumps({"env_kwargs": dict(env_kwargs), "scenario_set": sc.SCENARIO_SET_VERSION}, sort_keys=True)
+    blob = json.dumps({"env_kwargs": dict(env_kwargs), "scenario_set": sc.SCENARIO_SET_VERSION,
+                       "source": env_fingerprint()}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:12]
 
 
@@ -403,6 +434,7 @@ def run_benchmark(
         "split": split,
         "scenarios": [int(k) for k in scenarios],
         "scenario_set_version": sc.SCENARIO_SET_VERSION,
+        "env_source_fingerprint": env_fingerprint(),
         "limits": limits,
         "policies": {n: (p.describe() if hasattr(p, "describe") else {"name": n, "path": str(getattr(p, "path", ""))})
                      for n, p in pols.items()},

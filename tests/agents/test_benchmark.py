@@ -31,12 +31,13 @@ def test_summarize__score_anchors_rates_and_cost():
     assert s["mid"].score.low == pytest.approx(50.0) and s["mid"].score.high == pytest.approx(50.0)  # exact shift
     assert s["do-nothing"].unloading_rate == 0.5 and s["do-nothing"].wheel_jump_rate == 0.25
     assert s["mid"].carbody_rate == 1.0 and s["mid"].mean_cost_eur == 1000.0
+    assert (s["mid"].vs_zero.estimate, s["mid"].vs_zero.low, s["mid"].vs_zero.high) == pytest.approx((1.0, 1.0, 1.0))
     assert s["oracle"].mean_return.estimate == pytest.approx(-2.5)
     table = format_table(list(s.values()), limits={"carbody_acceleration_limit": 1.3, "unloading_ratio_limit": 0.8})
     lines = table.splitlines()
     assert len(lines) == 2 + 3 and all(line.startswith("|") and line.endswith("|") for line in lines)
     assert all(line.count("|") == lines[0].count("|") for line in lines)
-    assert "> 1.3 m/s²" in lines[0] and "| mid | -3.500 [" in table
+    assert "> 1.3 m/s²" in lines[0] and "| mid | -3.500 [" in table and "| +1.000 [+1.000, +1.000] |" in table
 
 
 def test_summarize__needs_common_scenarios():
