@@ -464,6 +464,7 @@ def passage_kernel(
     body_local,
     cidx,
     pres,
+    uws,
     kH,
     contact_loss,
     x0w,
@@ -512,6 +513,7 @@ def passage_kernel(
     nn = x_nodes.shape[0]
     nb = FD.shape[0]
     n_spans = mid_b.shape[0]
+    gw = (Ginv.shape[1] - 1) // 2
     w1 = np.zeros(ns)
     w2 = np.zeros(ns)
     bs = np.zeros(ns)
@@ -635,7 +637,7 @@ def passage_kernel(
             # ---- 3. contact problem ----
             for c in range(nc):
                 j = wheel_of_c[c]
-                s = rr[step, j] - v0[c_veh[c], c_dof[c]]
+                s = rr[step, j] - v0[c_veh[c], c_dof[c]] - uws[c]
                 if onr[j]:
                     b0 = 2 * ew[j]
                     for p in range(4):
@@ -652,7 +654,8 @@ def passage_kernel(
                         if chg[j] or chg[jj]:
                             for p in range(4):
                                 for q in range(4):
-                                    Gb[c, d, p, q] = Ginv[bj + p, bk + q]
+                                    dd = bk + q - bj - p + gw
+                                    Gb[c, d, p, q] = Ginv[bj + p, dd] if 0 <= dd <= 2 * gw else 0.0
                         for p in range(4):
                             q0 = 0.0
                             for q in range(4):
@@ -729,7 +732,7 @@ def passage_kernel(
                         b0 = 2 * ew[j]
                         for p in range(4):
                             yr += Nw[j, p] * u[rail_pos[b0 + p]]
-                    o_sep[rec, j] = uv[c_veh[c], c_dof[c]] - yr - rr[step, j]
+                    o_sep[rec, j] = uv[c_veh[c], c_dof[c]] + uws[c] - yr - rr[step, j]
                 else:
                     o_sep[rec, j] = 0.0
             rec += 1
@@ -780,7 +783,7 @@ class Assembled:
     coef: np.ndarray  # (8,) Newmark a0..a7
     Dinv: np.ndarray  # block Cholesky of A = K + a0 M + a1 C
     B: np.ndarray
-    Ginv: np.ndarray  # (n_rail_dof, n_rail_dof) block of A⁻¹ on the rail DOFs
+    Ginv: np.ndarray  # (n_rail_dof, 2w+1) band of the block of A⁻¹ on the rail DOFs
     Avinv: np.ndarray  # (n_veh, nd, nd) inverse of each vehicle's effective matrix
     Hc: np.ndarray  # (n_c, n_c) train compliance at the contact wheelsets
     FD: np.ndarray  # (n_blocks, 3, 4, 4) factor arrays of fast_solve
@@ -796,7 +799,7 @@ class Assembled:
 
 _STATIC_CACHE: OrderedDict = OrderedDict()
 _DYN_CACHE: OrderedDict = OrderedDict()
-_CACHE_SIZE = 4
+_CACHE_SIZE = 8
 
 
 def _cached(cache: OrderedDict, key, build):
@@ -892,8 +895,10 @@ def assembled(model: ModelConfig, dt: float) -> Assembled:
             raise ValueError(
                 f"model {model.name!r}: effective matrix not positive definite near block {status - 1}"
             )
-        Ginv = np.empty((len(sm.rail_pos), len(sm.rail_pos)))
-        _rail_inverse_block_kernel(Dinv, B, sm.rail_pos, Ginv)
+        Gfull = np.empty((len(sm.rail_pos), len(sm.rail_pos)))
+        _rail_inverse_block_kernel(Dinv, B, sm.rail_pos, Gfull)
+        Ginv = _band(Gfull, model)
+        del Gfull
         Av = sm.Kv + a0 * sm.Mv + a1 * sm.Cv
         Avinv = np.linalg.inv(Av) if sm.veh_nd else np.zeros_like(Av)
         nc = len(sm.c_veh)
@@ -916,6 +921,32 @@ def assembled(model: ModelConfig, dt: float) -> Assembled:
         )
 
     return _cached(_DYN_CACHE, (model, float(dt)), build)
+
+
+def _band(G: np.ndarray, model: ModelConfig) -> np.ndarray:
+    """Band storage ``Gb[r, c − r + w]`` of the rail compliance block, |c − r| ≤ w.
+
+    w covers every pair of wheelsets of the train (all that the kernel reads) but stops where
+    |G| has decayed below 1e-17 of the row maximum (the dynamic compliance is local at small dt).
+    """
+    n = G.shape[0]
+    span = model.train_wheel_span
+    dx_min = float(np.min(np.diff(static_model(model).structure.x_nodes)))
+    w_max = min(n - 1, 2 * (int(math.ceil(span / dx_min)) + 2) + 4)
+    amax = np.max(np.abs(G), axis=1)
+    w = 4
+    idx = np.arange(n)
+    for d in range(w_max, 3, -1):
+        vals = np.abs(G[idx[:-d], idx[d:]])
+        if np.any(vals > 1e-17 * np.minimum(amax[:-d], amax[d:])):
+            w = d
+            break
+    w = min(w_max, w + 4)
+    out = np.zeros((n, 2 * w + 1))
+    for d in range(-w, w + 1):
+        r = idx[max(0, -d) : n - max(0, d)]
+        out[r, d + w] = G[r, r + d]
+    return out
 
 
 @njit(cache=True)
@@ -1043,7 +1074,12 @@ def run_passage(
     u[BS:-BS] = eq["u"]
     v = np.zeros_like(u)
     a = np.zeros_like(u)
-    uv = np.ascontiguousarray(eq["uv"])
+    # The train is integrated relative to its static equilibrium uv_s (δ = uv − uv_s, gravity replaced by
+    # g − K uv_s): this keeps the ~0.5 m static suspension sag out of the Newmark differences (rounding).
+    uv_s = np.ascontiguousarray(eq["uv"])
+    gv_rel = sm.gv - np.einsum("kij,kj->ki", sm.Kv, uv_s)
+    uws = uv_s[sm.c_veh, sm.c_dof] if len(sm.c_veh) else np.zeros(0)
+    uv = np.zeros_like(uv_s)
     vv = np.zeros_like(uv)
     av = np.zeros_like(uv)
     Fall = eq["F"].copy()
@@ -1071,13 +1107,14 @@ def run_passage(
         sm.Mv,
         sm.Cv,
         asm.Avinv,
-        sm.gv,
+        gv_rel,
         sm.c_veh,
         sm.c_dof,
         asm.Hc,
         sm.body_local,
         tr.contact_index,
         tr.prescribed_force,
+        uws,
         float(asm.model.contact.hertz_stiffness),
         bool(contact_loss),
         np.asarray(x0w, dtype=float),
