@@ -77,6 +77,69 @@ def _study(values, param_name, params):
     return rows, slopes
 
 
+ENV_KEYS = ("carbody_acceleration_max", "unloading_ratio_max", "contact_force_max", "bridge_acceleration_max")
+
+
+def env_study(args, model) -> dict:
+    """The RL environment's setting (lead decision 18:05): a fixed dt with the input anti-aliased to
+    λ ≥ λc = v · steps_per_wavelength · dt, against the full band fully resolved (dt_ref = λmin/(20 v)).
+    Also the band cut at λc run at dt_ref, which separates the truncation error from the dt error."""
+    n_spw = model.solver.steps_per_wavelength
+    full = (args.env_band[0], args.env_band[1])
+    out = {"band_m": list(full), "steps_per_wavelength": n_spw, "seeds": list(args.env_seeds), "cases": []}
+    for seed in args.env_seeds:
+        for v in args.speeds:
+            vms = v / 3.6
+            cuts = {dt: max(full[0], vms * n_spw * dt) for dt in args.env_dts}
+            bands = [full, *sorted({(c, full[1]) for c in cuts.values()})]
+            profs = shared_profiles(bands, RunOptions(seed=seed, model=model, spectrum=args.spectrum), [v])
+            dt_ref = full[0] / (20.0 * vms)
+
+            def summ(band, dt, profs=profs, v=v):
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", UserWarning)
+                    t0 = time.perf_counter()
+                    s = tbi_env.simulate(speed_kmh=v, irregularity=profs[band], model=model, dt=dt).summary()
+                    return {**{k: float(s[k]) for k in ENV_KEYS}, "wall_s": time.perf_counter() - t0}
+
+            ref = summ(full, dt_ref)
+            rows = []
+            for dt in args.env_dts:
+                cut = (cuts[dt], full[1])
+                aa = summ(cut, dt)
+                trunc = summ(cut, dt_ref)
+                rows.append({"dt": dt, "lambda_c_m": cuts[dt], "anti_aliased": aa, "truncated_at_dt_ref": trunc,
+                             "rel_err_anti_aliased": {k: (aa[k] - ref[k]) / ref[k] for k in ENV_KEYS},
+                             "rel_err_truncation_only": {k: (trunc[k] - ref[k]) / ref[k] for k in ENV_KEYS}})
+                print(f"env seed {seed} {v:g} km/h dt {dt:g} lc {cuts[dt]:.3f}: "
+                      f"{rows[-1]['rel_err_anti_aliased']}", file=sys.stderr)
+            out["cases"].append({"seed": seed, "speed_kmh": v, "dt_ref_s": dt_ref, "reference": ref, "rows": rows})
+    return out
+
+
+def plot(report: dict, path: str) -> None:
+    """Relative error vs dt (one panel per output, one line per band and speed) from a study's JSON."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(KEYS), figsize=(13, 3.4), constrained_layout=True)
+    for ax, key in zip(axes, KEYS, strict=True):
+        for c in report["cases"]:
+            rows = [r for r in c["dt_study"] if "rel_err" in r][:-1]
+            ax.loglog([r["dt"] for r in rows], [max(r["rel_err"][key], 1e-6) for r in rows], "o-", ms=3,
+                      label=f"{c['band_m'][0]:g}–{c['band_m'][1]:g} m, {c['speed_kmh']:g} km/h")
+        ax.axhline(0.05, color="k", lw=0.6, ls="--")
+        ax.set_title(key.replace("_max", "").replace("_", " "), fontsize=9)
+        ax.set_xlabel("dt [s]")
+        ax.grid(alpha=0.3, which="both")
+    axes[0].set_ylabel("relative error vs dt = 2.5e-5 s")
+    axes[0].legend(fontsize=7)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--speeds", type=float, nargs="+", default=[300.0], help="km/h (default 300)")
@@ -91,7 +154,24 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="1 band (1-30 m), dts 1e-3 5e-4 2.5e-4 1e-4, no mesh study")
     ap.add_argument("--no-elements", action="store_true", help="skip the element-length study")
     ap.add_argument("--window-margin", type=float, default=None, help="override solver.window_margin [m]")
+    ap.add_argument("--env", action="store_true", help="the RL env study (anti-aliased input at fixed dt) instead")
+    ap.add_argument("--env-dts", type=float, nargs="+", default=[1e-3, 5e-4, 2.5e-4])
+    ap.add_argument("--env-band", type=float, nargs=2, default=[0.1, 150.0])
+    ap.add_argument("--env-seeds", type=int, nargs="+", default=[1])
+    ap.add_argument("--spectrum", default="german-low")
+    ap.add_argument("--plot-from", default=None, help="only plot an earlier dt study's JSON (with --plot-out)")
+    ap.add_argument("--plot-out", default="convergence.png")
     args = ap.parse_args(argv)
+    if args.plot_from:
+        with open(args.plot_from) as fh:
+            plot(json.load(fh), args.plot_out)
+        return 0
+    if args.env:
+        model = tbi_env.load_model(args.model)
+        model = dataclasses.replace(model, solver=dataclasses.replace(model.solver, dt_min=1e-6))
+        json.dump(env_study(args, model), sys.stdout, indent=1)
+        print()
+        return 0
     if len(args.bands) % 2:
         ap.error("--bands takes pairs LMIN LMAX")
     bands = [(args.bands[i], args.bands[i + 1]) for i in range(0, len(args.bands), 2)]

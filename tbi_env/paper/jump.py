@@ -53,7 +53,7 @@ def run(out_dir: Path, opts: RunOptions, *, speed_kmh: float = 325.0, band: Band
         s = runs[loss][3]
         rows.append([label, f"{s['contact_force_max'] / 1e3:.1f}", f"{s['contact_force_min'] / 1e3:.1f}",
                      f"{s['unloading_ratio_max']:.3f}", str(bool(s["contact_lost"]))])
-    md = f"## Fig. 13 — contact force at {speed_kmh:g} km/h, {band_label(band)} (seed {opts.seed})\n\n" + markdown_table(
+    md = f"## Fig. 13 — contact force at {speed_kmh:g} km/h, {band_label(band)}, {opts.spectrum} (seed {opts.seed})\n\n" + markdown_table(
         ["contact model", "max [kN]", "min [kN]", "max unloading ratio", "contact lost"], rows
     )
     if runs[False][3]["contact_force_min"] > 0.0:

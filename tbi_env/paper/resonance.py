@@ -51,7 +51,7 @@ def run(out_dir: Path, opts: RunOptions, *, speed_kmh: float = 390.0, band: Band
         for k in range(n_spans)
     ]
     md = f"## Figs. 7–8 — near resonance, {title}\n\n" + markdown_table(
-        ["span", "max |disp| [mm]", "max downward disp [mm]", "max |rail − bridge| [mm]"], rows
+        ["span", "max abs. displacement [mm]", "max downward displacement [mm]", "max abs. rail − bridge [mm]"], rows
     )
     s = res.summary()
     md += f"\nSummary: bridge displacement max {s['bridge_displacement_max'] * 1e3:.3f} mm, bridge acceleration max {s['bridge_acceleration_max']:.3f} m/s².\n"

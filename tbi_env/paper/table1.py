@@ -116,8 +116,8 @@ def plot(results: dict[tuple[float, Band], list[dict]], speeds: Sequence[float],
             ax.grid(axis="y", alpha=0.3)
             if key == "contact_force_max":
                 ax.set_ylim(0.0, None)
-            if i == 0 and j == 0:
-                ax.legend(fontsize=7)
+            if i == 2 and j == len(speeds) - 1:  # the car body panel has room at the upper right
+                ax.legend(fontsize=7, loc="upper right")
     axes[-1][0].set_xlabel("wavelength interval [m]", fontsize=8)
     return save_figure(fig, path)
 
