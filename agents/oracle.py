@@ -4,11 +4,12 @@ For ``n`` bands there are ``3**n`` actions (6 561 for the default 8 bands); a fu
 hours per scenario. The oracle uses the **linearity of the contact-preserving system** instead:
 
 1. Linear solves (``simulate(..., contact_loss=False)``, same model, speed and time step as the env's
-   passage): the smooth track ``R(0)`` and every band component after every method, ``R(c_{b,m})`` for
-   ``b = 1..n`` and ``m`` in {leave, grind, tamp} — ``1 + 3 n`` solves (25 for 8 bands). The treated
-   profile of an action ``a`` is ``sum_b c_{b,a_b}``, so by linearity its response is
-   ``R(0) + sum_b [R(c_{b,a_b}) - R(0)]`` exactly (cubic-spline sampling of the irregularity at the
-   wheels, the Newmark step and the initial static equilibrium are all linear in ``r``).
+   passage): the smooth track ``R(0)``, the untreated track ``R(r)`` and, for every band ``b`` and method
+   ``m`` in {grind, tamp}, the part the method removes, ``R(c_{b,m} - c_{b,0})`` — ``2 + 2 n`` solves (18
+   for 8 bands). The treated profile of an action ``a`` is ``sum_b c_{b,a_b}``, so by linearity its
+   response is ``R(r) + sum_{b: a_b != 0} [R(c_{b,a_b} - c_{b,0}) - R(0)]`` exactly (cubic-spline sampling
+   of the irregularity at the wheels, the Newmark step and the initial static equilibrium are all linear
+   in ``r``).
 2. Superposition of the reward-relevant histories — central car body acceleration ``(n_t,)`` and the
    contact forces while on the bridge — for **all** ``3**n`` actions at once (vectorised in two halves of
    the bands: ``3**(n/2)`` blocks of ``3**(n/2)`` candidates), reduced to the summary values of
@@ -123,11 +124,16 @@ def _profile_like(p, r):
 
 
 def band_responses(env, *, keep_histories: bool = False) -> BandResponses:
-    """Linear solves of the smooth track and of every band component after every method.
+    """Linear responses of the untreated track and of every band's treatment (``2 + 2 n`` linear solves).
 
-    ``env`` must have been reset to the scenario (the oracle reads ``passage_kwargs()`` and
-    ``band_component(b, m)`` of the current state). ``keep_histories`` keeps every full history (for
-    :func:`superposed_summary`; memory: 25 solves x 7 histories).
+    With ``L(r) = R(r) - R(0)`` the (linear) response to an irregularity ``r`` without the smooth-track part,
+    the response to action ``a`` is ``R(r) + sum_{b: a_b != 0} L(c_{b,a_b} - c_{b,0})``, where ``r`` is the
+    untreated (anti-aliased) profile ``sum_b c_{b,0}`` and ``c_{b,m}`` the band components of
+    ``env.unwrapped.band_component(b, m)``. Solves: ``R(0)``, ``R(r)`` and ``R(c_{b,m} - c_{b,0})`` for
+    ``m`` in {grind, tamp}. ``base`` holds ``R(r)``; ``delta[b, 0] = 0``.
+
+    ``env`` must have been reset to the scenario. ``keep_histories`` keeps every full history (for
+    :func:`superposed_summary`).
     """
     from tbi_env import simulate
 
@@ -135,8 +141,11 @@ def band_responses(env, *, keep_histories: bool = False) -> BandResponses:
     kw = _passage_kwargs(env)
     nb = int(u.n_bands)
     comps = [[u.band_component(b, m) for m in range(3)] for b in range(nb)]
-    zero = _profile_like(comps[0][0], np.zeros_like(comps[0][0].r))
+    proto = comps[0][0]
+    zero = _profile_like(proto, np.zeros_like(proto.r))
+    untreated = _profile_like(proto, np.sum([comps[b][0].r for b in range(nb)], axis=0))
     res0 = simulate(**kw, irregularity=zero, contact_loss=False)
+    res_r = simulate(**kw, irregularity=untreated, contact_loss=False)
     cv = res0.carbody_acceleration.shape[1] // 2  # central vehicle, as summarize()
     on = np.asarray(res0.on_bridge, dtype=bool)
     static_on = np.broadcast_to(np.asarray(res0.static_wheel_loads, dtype=float)[None, :], on.shape)[on]
@@ -148,21 +157,30 @@ def band_responses(env, *, keep_histories: bool = False) -> BandResponses:
     def hist(res):
         return {k: np.asarray(getattr(res, k), dtype=float) for k in _HIST_KEYS}
 
-    base = vec(res0)
-    hists: dict = {"base": hist(res0), "on_bridge": on, "static_wheel_loads": np.asarray(res0.static_wheel_loads),
-                   "central_vehicle": cv, "base_summary": res0.summary()}
-    delta = np.empty((nb, 3, base.size))
-    n_solves = 1
+    def check(res):
+        if res.time.shape != res0.time.shape or not np.array_equal(res.on_bridge, res0.on_bridge):
+            raise RuntimeError("band responses do not share the time grid of the smooth solve (superposition impossible)")
+
+    check(res_r)
+    v0 = vec(res0)
+    base = vec(res_r)
+    h0 = hist(res0)
+    hists: dict = {"base": hist(res_r), "on_bridge": on, "static_wheel_loads": np.asarray(res0.static_wheel_loads),
+                   "central_vehicle": cv, "base_summary": res_r.summary()}
+    delta = np.zeros((nb, 3, base.size))
+    n_solves = 2
     for b in range(nb):
-        for m in range(3):
-            res = simulate(**kw, irregularity=comps[b][m], contact_loss=False)
+        if keep_histories:
+            hists[(b, 0)] = {k: np.zeros_like(h0[k]) for k in _HIST_KEYS}
+        for m in (1, 2):
+            removed = _profile_like(proto, comps[b][m].r - comps[b][0].r)
+            res = simulate(**kw, irregularity=removed, contact_loss=False)
             n_solves += 1
-            if res.time.shape != res0.time.shape or not np.array_equal(res.on_bridge, res0.on_bridge):
-                raise RuntimeError("band responses do not share the time grid of the smooth solve (superposition impossible)")
-            delta[b, m] = vec(res) - base
+            check(res)
+            delta[b, m] = vec(res) - v0
             if keep_histories:
                 h = hist(res)
-                hists[(b, m)] = {k: h[k] - hists["base"][k] for k in _HIST_KEYS}
+                hists[(b, m)] = {k: h[k] - h0[k] for k in _HIST_KEYS}
     return BandResponses(base=base, delta=delta, n_t=int(res0.time.size), static_on=static_on,
                          n_linear_solves=n_solves, histories=hists)
 

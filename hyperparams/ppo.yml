@@ -10,7 +10,8 @@ tbi_env/TrackMaintenance-v0:
   n_envs: 2
   n_timesteps: !!float 3000
   policy: 'MlpPolicy'
-  normalize: false
+  # rewards are O(-10) with a wide spread (wheel jumps): normalise them for the value loss (obs are already ~unit)
+  normalize: "{'norm_obs': False, 'norm_reward': True}"
   n_steps: 64            # per env: 128 passages per rollout
   batch_size: 32
   n_epochs: 10

@@ -33,7 +33,7 @@ def test_oracle__equals_brute_force_over_all_9_actions(env, k):
     best = max(brute, key=lambda a: brute[a][0])
     assert res.action == best
     assert res.reward == brute[best][0]  # the same solve as env.step, bit for bit
-    assert res.proven and res.n_candidates == 9 and res.n_linear_solves == 1 + 3 * 2
+    assert res.proven and res.n_candidates == 9 and res.n_linear_solves == 2 + 2 * 2
 
 
 def test_superposition__matches_full_solves_where_contact_is_kept(env):
