@@ -12,15 +12,16 @@ import pytest
 import tbi_env
 from tbi_env.irregularity import generate, generate_bands
 
+# coarse steps (12 per 0.5 m wave) on purpose: linearity, not resolution, is under test here
+pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")
+
 KEYS = ("bridge_displacement", "bridge_acceleration", "rail_acceleration", "rail_bridge_displacement",
         "carbody_acceleration", "contact_force", "separation")
 BANDS = [(0.5, 5.0), (5.0, 20.0), (20.0, 60.0)]
-# Relative rounding floor (of max |response|). The car body acceleration comes from the Newmark
-# recurrence a+ = a0 (u+ - u) - a2 v - a3 a with a0 = 4/dt² acting on the ABSOLUTE body displacement,
-# which includes the ~0.5 m static sag of the suspension: its rounding, eps * 0.5 m * a0, random-walks
-# over the steps. Measured on this case: 1.2e-8 (dt = 1 ms), 4.7e-8 (0.5 ms), 1.9e-7 (0.25 ms) — the
-# dt^-2 scaling of rounding, not a nonlinearity (that would show at 1e-4 or more). Everything else ~3e-11.
-ROUNDING = {"carbody_acceleration": 1e-6}
+# Relative rounding tolerance (of max |response|). Measured on this case: ~1e-12 for displacements and
+# forces, 5e-11 bridge acceleration, 1.8e-10 car body acceleration (the train is integrated relative to its
+# static equilibrium; before that the ~0.5 m suspension sag times a0 = 4/dt² gave 5e-8).
+ROUNDING: dict[str, float] = {}
 
 
 def _profiles(seed: int):
