@@ -69,8 +69,13 @@ def main() -> None:
     args = ap.parse_args()
     out = {
         "benchmark": "env_step",
-        "machine": {"python": platform.python_version(), "processor": platform.processor(), "cpus": os.cpu_count()},
-        "results": [bench("small", args.small_steps)] + ([bench("paper", args.paper_steps)] if args.paper_steps > 0 else []),
+        "machine": {
+            "python": platform.python_version(),
+            "processor": platform.processor(),
+            "cpus": os.cpu_count(),
+        },
+        "results": [bench("small", args.small_steps)]
+        + ([bench("paper", args.paper_steps)] if args.paper_steps > 0 else []),
     }
     print(json.dumps(out, indent=2))
 

@@ -34,9 +34,16 @@ def add_parser(subparsers) -> None:
     p.add_argument("--seed", type=int, default=None, help="reset seed (a random train-split scenario)")
     p.add_argument("--scenario", type=int, default=None, help="fixed scenario index (overrides --seed)")
     p.add_argument(
-        "--split", default=None, choices=["train", "validation", "test"], help="split of --scenario (default validation)"
+        "--split",
+        default=None,
+        choices=["train", "validation", "test"],
+        help="split of --scenario (default validation)",
     )
-    p.add_argument("--model", default="paper", help='solver model: "paper" (default), "small" (tests only) or a TOML path')
+    p.add_argument(
+        "--model",
+        default="paper",
+        help='solver model: "paper" (default), "small" (tests only) or a TOML path',
+    )
     p.add_argument("--passages", type=int, default=1, help="passages per episode (sequential mode if > 1)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p.set_defaults(func=run)
@@ -114,13 +121,19 @@ def run(args: argparse.Namespace) -> int:
         return 0
 
     sc = info0["scenario"]
-    print(f"TrackMaintenance-v0  model={args.model}  scenario {sc['split']}/{sc['index']} (set v{sc['version']})")
-    print(f"action {action}  (0 leave, 1 grind, 2 tamp; bands {', '.join(f'{a:g}-{b:g}' for a, b in u.bands)} m)")
+    print(
+        f"TrackMaintenance-v0  model={args.model}  scenario {sc['split']}/{sc['index']} (set v{sc['version']})"
+    )
+    print(
+        f"action {action}  (0 leave, 1 grind, 2 tamp; bands {', '.join(f'{a:g}-{b:g}' for a, b in u.bands)} m)"
+    )
     for s in steps:
         print(f"\npassage {s['passage'] + 1}/{u.passages} at {s['speed_kmh']:.1f} km/h")
         print(f"  {'band [m]':>12} {'rms before [mm]':>16} {'rms after [mm]':>15}")
         for k, b in enumerate(u.bands):
-            print(f"  {b[0]:>5g}-{b[1]:<6g} {s['band_rms_true_mm'][k]:>16.4f} {s['band_rms_true_after_mm'][k]:>15.4f}")
+            print(
+                f"  {b[0]:>5g}-{b[1]:<6g} {s['band_rms_true_mm'][k]:>16.4f} {s['band_rms_true_after_mm'][k]:>15.4f}"
+            )
         c = s["cost"]
         print(
             f"  maintenance cost {c['maintenance_cost_eur']:>10.0f} EUR  (mobilisation grind {c['cost_mobilisation_grind_eur']:.0f},"

@@ -72,7 +72,9 @@ class DeteriorationModel:
         if not (isinstance(self.interval_years, (int, float)) and 0 < self.interval_years < np.inf):
             raise ValueError(f"interval_years must be a finite number > 0 [yr], got {self.interval_years!r}")
         if not (isinstance(self.growth_rate_sigma, (int, float)) and 0 <= self.growth_rate_sigma < np.inf):
-            raise ValueError(f"growth_rate_sigma must be a finite number >= 0, got {self.growth_rate_sigma!r}")
+            raise ValueError(
+                f"growth_rate_sigma must be a finite number >= 0, got {self.growth_rate_sigma!r}"
+            )
         if self.growth_rate_per_year is not None:
             rates = [float(r) for r in self.growth_rate_per_year]
             if any(not (np.isfinite(r) and r >= 0) for r in rates):
@@ -92,7 +94,9 @@ class DeteriorationModel:
             if unknown:
                 raise ValueError(f"deterioration: unknown field(s) {sorted(unknown)}; valid: {sorted(known)}")
             return cls(**dict(value))
-        raise TypeError(f"deterioration must be None, a dict or a DeteriorationModel, got {type(value).__name__}")
+        raise TypeError(
+            f"deterioration must be None, a dict or a DeteriorationModel, got {type(value).__name__}"
+        )
 
     def nominal_rates(self, bands: Sequence[Sequence[float]]) -> np.ndarray:
         """Nominal growth rates of the bands [1/yr], shape (n_bands,)."""

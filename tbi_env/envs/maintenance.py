@@ -131,7 +131,9 @@ class MaintenanceModel:
         for name in ("mobilisation_cost_eur", "cost_per_metre_eur"):
             costs = dict(getattr(self, name))
             if set(costs) != {"grind", "tamp"}:
-                raise ValueError(f"{name} must have exactly the keys 'grind' and 'tamp', got {sorted(costs)!r}")
+                raise ValueError(
+                    f"{name} must have exactly the keys 'grind' and 'tamp', got {sorted(costs)!r}"
+                )
             for k, v in costs.items():
                 if not (isinstance(v, (int, float)) and np.isfinite(v) and v >= 0):
                     raise ValueError(f"{name}[{k!r}] must be a finite number >= 0 [EUR], got {v!r}")
@@ -173,11 +175,17 @@ class MaintenanceModel:
         if method == TAMP:
             lo, hi = self.tamp_band_m
             with np.errstate(divide="ignore"):
-                h = 1.0 / (1.0 + (lo / lam) ** self.tamp_short_order) / (1.0 + (lam / hi) ** self.tamp_long_order)
+                h = (
+                    1.0
+                    / (1.0 + (lo / lam) ** self.tamp_short_order)
+                    / (1.0 + (lam / hi) ** self.tamp_long_order)
+                )
             return 1.0 - (1.0 - self.tamp_residual) * h
         raise ValueError(f"method must be 0 (leave), 1 (grind) or 2 (tamp), got {method!r}")
 
-    def band_factor(self, method: int, rms_now_m: float, rms_nominal_m: float) -> Callable[[np.ndarray], np.ndarray]:
+    def band_factor(
+        self, method: int, rms_now_m: float, rms_nominal_m: float
+    ) -> Callable[[np.ndarray], np.ndarray]:
         """The factor ``phi(lambda)`` applied to one band's spectral amplitudes (quality floor included).
 
         Parameters

@@ -40,16 +40,20 @@ def render_rgb(env: TrackMaintenanceEnv) -> np.ndarray:
         ax1.plot(before.x[::step], 1e3 * before.r[::step], lw=0.6, color="tab:red", label="before")
     if after is not None:
         step = max(1, after.x.size // 2000)
-        ax1.plot(after.x[::step], 1e3 * after.r[::step], lw=0.6, color="tab:blue", label="after action (as simulated)")
+        ax1.plot(
+            after.x[::step],
+            1e3 * after.r[::step],
+            lw=0.6,
+            color="tab:blue",
+            label="after action (as simulated)",
+        )
     ax1.set_xlabel("x [m]")
     ax1.set_ylabel("r [mm]")
     ax1.legend(loc="upper right", fontsize=7)
     info = last.get("info") or {}
     title = f"{env.scenario_id if env._sample is not None else ''}"
     if info:
-        title += (
-            f"  v={info['speed_kmh']:.0f} km/h  action={info['action']}  reward={sum(info[k] for k in ('reward_cost', 'reward_comfort', 'reward_safety')):.3f}"
-        )
+        title += f"  v={info['speed_kmh']:.0f} km/h  action={info['action']}  reward={sum(info[k] for k in ('reward_cost', 'reward_comfort', 'reward_safety')):.3f}"
     ax1.set_title(title, fontsize=8)
 
     result = last.get("result")
@@ -100,6 +104,7 @@ def render_ansi(env: TrackMaintenanceEnv) -> str:
             f"contact lost {info['contact_lost']}  failed {info['solver_failed']}"
         )
         lines.append(
-            "reward terms: " + "  ".join(f"{k}={info[k]:.4f}" for k in ("reward_cost", "reward_comfort", "reward_safety"))
+            "reward terms: "
+            + "  ".join(f"{k}={info[k]:.4f}" for k in ("reward_cost", "reward_comfort", "reward_safety"))
         )
     return "\n".join(lines) + "\n"

@@ -15,12 +15,21 @@
 * ``u_max`` peak wheel-unloading ratio ΔP/P [1] over all wheelsets, ``u_lim`` its limit, default 0.8 (the
   transient limit of Chinese HSR test practice; 0.6 is the quasi-static one, physics.md §4.3: the peaks of
   an unfiltered dynamic simulation are transient values). A lost contact gives ``u = 1`` and the extra
-  penalty ``P_jump`` (``contact_loss_penalty``, default 5: a wheel jump is a safety event).
+  penalty ``P_jump`` (``contact_loss_penalty``, default 10: a wheel jump is a safety event).
 * ``p`` exponent (default 2): a quadratic penalty that grows smoothly below the limits and steeply above;
   being exactly at a limit costs ``w`` reward units.
+* **Weights** (defaults ``w_c = 10``, ``w_s = 4``, ``P_jump = 10``): one decision stands for a whole maintenance
+  interval (``interval_years``, 1 year by default) and the simulated passage for that interval's traffic, so the
+  response penalties price a year of exposure against a one-off maintenance cost: being at the comfort limit
+  costs as much as 100 kEUR, at the unloading limit 40 kEUR, a wheel jump another 100 kEUR. With these values
+  neither doing nothing nor treating every band is the best policy over the scenario distribution, and a
+  condition-dependent policy beats both (docs/environment.md, "Reward trade-off"). The car-body term is the
+  small one: on this bridge the peak car-body acceleration stays at 0.15-0.6 m/s², far below 1.3 m/s²,
+  while the wheel unloading reaches its limit and wheels jump at high speed (as in the paper's Fig. 13).
 * **Solver failure** (divergence, non-finite results): ``reward_comfort = 0`` and
-  ``reward_safety = -divergence_penalty`` (default 20, worse than any physical outcome in the scenario
-  distribution), the cost term is kept (Grid2Op: failure is data, the episode ends with the reason in info).
+  ``reward_safety = -divergence_penalty`` (default 25, worse than the physical outcomes of the scenario
+  distribution, whose worst is about -19), the cost term is kept (Grid2Op: failure is data, the episode ends
+  with the reason in info).
 
 The total is the python sum of the three terms in this order, so ``reward == sum(terms.values())`` exactly.
 """
@@ -44,28 +53,28 @@ class RewardFn:
     cost_scale_eur : float
         ``C0``, cost per reward unit [EUR], > 0. Default 10 000.
     comfort_weight : float
-        ``w_c`` [1], >= 0. Default 1.0.
+        ``w_c`` [1], >= 0. Default 10.
     carbody_acceleration_limit : float
         ``a_lim`` [m/s²], > 0. Default 1.3.
     safety_weight : float
-        ``w_s`` [1], >= 0. Default 2.0.
+        ``w_s`` [1], >= 0. Default 4.
     unloading_ratio_limit : float
         ``u_lim`` [1], in (0, 1]. Default 0.8.
     contact_loss_penalty : float
-        ``P_jump`` [1], >= 0. Default 5.0.
+        ``P_jump`` [1], >= 0. Default 10.
     divergence_penalty : float
-        Safety term when the solver fails [1], >= 0. Default 20.0.
+        Safety term when the solver fails [1], >= 0. Default 25.
     exponent : float
         ``p`` [1], >= 1. Default 2.0.
     """
 
     cost_scale_eur: float = 10_000.0
-    comfort_weight: float = 1.0
+    comfort_weight: float = 10.0
     carbody_acceleration_limit: float = 1.3
-    safety_weight: float = 2.0
+    safety_weight: float = 4.0
     unloading_ratio_limit: float = 0.8
-    contact_loss_penalty: float = 5.0
-    divergence_penalty: float = 20.0
+    contact_loss_penalty: float = 10.0
+    divergence_penalty: float = 25.0
     exponent: float = 2.0
 
     def __post_init__(self) -> None:
@@ -82,7 +91,9 @@ class RewardFn:
             if num(name) < 0:
                 raise ValueError(f"reward_fn.{name} must be >= 0, got {getattr(self, name)!r}")
         if not 0 < num("unloading_ratio_limit") <= 1:
-            raise ValueError(f"reward_fn.unloading_ratio_limit must be in (0, 1], got {self.unloading_ratio_limit!r}")
+            raise ValueError(
+                f"reward_fn.unloading_ratio_limit must be in (0, 1], got {self.unloading_ratio_limit!r}"
+            )
         if num("exponent") < 1:
             raise ValueError(f"reward_fn.exponent must be >= 1, got {self.exponent!r}")
 

@@ -34,11 +34,11 @@ coincide with a validation or test scenario (different split code in the seed en
 Track condition
 ---------------
 Per band ``k`` (documented in :class:`ScenarioGenerator`): post-maintenance quality
-``q_k ~ LogNormal(log(quality_median), quality_sigma)``, time since the band was last treated
-``age_k ~ Uniform(0, age_max_years)``, growth rate ``b_k = b_nominal_k * LogNormal(0, growth_rate_sigma)``
+``q_k ~ LogNormal(log(quality_median), quality_sigma)`` (default median 0.5 = the maintenance quality
+floor), time since the band was last treated ``age_k ~ Uniform(0, age_max_years)``, growth rate ``b_k = b_nominal_k * LogNormal(0, growth_rate_sigma)``
 (:mod:`tbi_env.envs.deterioration`), and the amplitude factor relative to the nominal spectrum
 ``c_k = q_k * exp(b_k * age_k)``. The log-normal is the natural law for a positive multiplicative
-factor; the defaults give a median factor of about 0.9 with a 5-95 % range of about 0.5-2.1, i.e. from
+factor; the defaults give a median factor of about 0.74 with a 5-95 % range of about 0.42-1.8, i.e. from
 tracks clearly better than the German low-interference spectrum (``c = 1``) to tracks worse than the
 German high-interference one (``c ~= 1.64``, the square root of the ratio of their ``A`` coefficients).
 For scale: the D1 (3-25 m) standard deviation of the nominal spectrum is about 1.1 mm, inside the
@@ -63,7 +63,9 @@ SPLIT_SIZES: dict[str, int] = {"train": 2**62, "validation": 100, "test": 200}
 DEFAULT_SPLIT = "validation"
 
 
-def scenario_seed_sequence(split: str, index: int, version: int = SCENARIO_SET_VERSION) -> np.random.SeedSequence:
+def scenario_seed_sequence(
+    split: str, index: int, version: int = SCENARIO_SET_VERSION
+) -> np.random.SeedSequence:
     """The seed sequence of scenario ``index`` of ``split`` (see the module docstring)."""
     check_scenario(split, index)
     return np.random.SeedSequence([SCENARIO_TAG, int(version), SPLIT_CODES[split], int(index)])
@@ -121,7 +123,8 @@ class ScenarioGenerator:
         ``(v_min, v_max)`` of the uniform train-speed distribution [km/h], 0 < v_min <= v_max <= 600.
         Default (200, 400), the paper's range (its Figs. 9-12).
     quality_median : float
-        Median post-maintenance amplitude factor ``q`` relative to the nominal spectrum [1], > 0. Default 0.6.
+        Median post-maintenance amplitude factor ``q`` relative to the nominal spectrum [1], > 0. Default 0.5
+        (= the maintenance quality floor ``floor_fraction``: a freshly treated band is as-new track).
     quality_sigma : float
         Standard deviation of ``log q`` [1], >= 0. Default 0.25.
     age_max_years : float
@@ -129,14 +132,16 @@ class ScenarioGenerator:
     """
 
     speed_range_kmh: tuple[float, float] = (200.0, 400.0)
-    quality_median: float = 0.6
+    quality_median: float = 0.5
     quality_sigma: float = 0.25
     age_max_years: float = 5.0
 
     def __post_init__(self) -> None:
         rng = tuple(float(v) for v in self.speed_range_kmh)
         if len(rng) != 2 or not (0 < rng[0] <= rng[1] <= 600.0):
-            raise ValueError(f"speed_range_kmh must be (v_min, v_max) with 0 < v_min <= v_max <= 600, got {rng!r}")
+            raise ValueError(
+                f"speed_range_kmh must be (v_min, v_max) with 0 < v_min <= v_max <= 600, got {rng!r}"
+            )
         object.__setattr__(self, "speed_range_kmh", rng)
         if not (isinstance(self.quality_median, (int, float)) and 0 < self.quality_median < np.inf):
             raise ValueError(f"quality_median must be a finite number > 0, got {self.quality_median!r}")
@@ -146,7 +151,9 @@ class ScenarioGenerator:
                 raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
 
     @classmethod
-    def from_value(cls, value: ScenarioGenerator | Mapping[str, Any] | None, **defaults: Any) -> ScenarioGenerator:
+    def from_value(
+        cls, value: ScenarioGenerator | Mapping[str, Any] | None, **defaults: Any
+    ) -> ScenarioGenerator:
         """Build from ``None`` (defaults), a dict of field values, or return an instance as is."""
         if value is None:
             return cls(**defaults)
@@ -156,7 +163,9 @@ class ScenarioGenerator:
             known = {"speed_range_kmh", "quality_median", "quality_sigma", "age_max_years"}
             unknown = set(value) - known
             if unknown:
-                raise ValueError(f"scenario_generator: unknown field(s) {sorted(unknown)}; valid: {sorted(known)}")
+                raise ValueError(
+                    f"scenario_generator: unknown field(s) {sorted(unknown)}; valid: {sorted(known)}"
+                )
             return cls(**{**defaults, **dict(value)})
         raise TypeError(
             f"scenario_generator must be None, a dict or a ScenarioGenerator, got {type(value).__name__}"
@@ -199,7 +208,9 @@ def validate_bands(bands: Sequence[Sequence[float]]) -> list[tuple[float, float]
         if any(len(b) != 2 for b in bands):
             raise ValueError
     except (TypeError, ValueError, IndexError):
-        raise ValueError(f"bands must be a list of [lambda_min, lambda_max] pairs [m], got {bands!r}") from None
+        raise ValueError(
+            f"bands must be a list of [lambda_min, lambda_max] pairs [m], got {bands!r}"
+        ) from None
     if not out:
         raise ValueError("bands must contain at least one band")
     for lo, hi in out:

@@ -42,7 +42,9 @@ class ActionCodec:
         try:
             a = np.asarray(action)
         except Exception as exc:  # e.g. ragged nested lists
-            raise ValueError(f"action must be an array of {self.n_bands} integers in {{0, 1, 2}}, got {action!r}") from exc
+            raise ValueError(
+                f"action must be an array of {self.n_bands} integers in {{0, 1, 2}}, got {action!r}"
+            ) from exc
         if a.dtype == object or a.dtype.kind not in "biuf":
             raise ValueError(
                 f"action must be an array of {self.n_bands} integers in {{0, 1, 2}} "
@@ -56,7 +58,9 @@ class ActionCodec:
             if not np.all(np.isfinite(a)):
                 raise ValueError(f"action must be finite integers in {{0, 1, 2}}, got {a.tolist()!r}")
             if not np.all(a == np.round(a)):
-                raise ValueError(f"action must hold integers in {{0, 1, 2}}, got non-integer values {a.tolist()!r}")
+                raise ValueError(
+                    f"action must hold integers in {{0, 1, 2}}, got non-integer values {a.tolist()!r}"
+                )
         ai = a.astype(np.int64)
         if np.any(ai < 0) or np.any(ai >= len(METHODS)):
             bad = [i for i, v in enumerate(ai.tolist()) if not 0 <= v < len(METHODS)]
@@ -116,7 +120,9 @@ class ObservationCodec:
 
     @property
     def scalings(self) -> list[str]:
-        out = [f"/ {r:.4g} mm (nominal RMS)" for r in self.nominal_rms_mm] + [f"/ {self.SPEED_SCALE_KMH:g} km/h"]
+        out = [f"/ {r:.4g} mm (nominal RMS)" for r in self.nominal_rms_mm] + [
+            f"/ {self.SPEED_SCALE_KMH:g} km/h"
+        ]
         if self.sequential:
             out += [f"/ {self.AGE_SCALE_YEARS:g} yr"] * len(self.bands) + [f"/ {self.passages}"]
         return out
@@ -145,7 +151,10 @@ class ObservationCodec:
         passages_left: int | None = None,
     ) -> np.ndarray:
         """The observation vector (float32, clipped to the bounds)."""
-        parts = [np.asarray(band_rms_mm, float) / np.asarray(self.nominal_rms_mm, float), [speed_kmh / self.SPEED_SCALE_KMH]]
+        parts = [
+            np.asarray(band_rms_mm, float) / np.asarray(self.nominal_rms_mm, float),
+            [speed_kmh / self.SPEED_SCALE_KMH],
+        ]
         if self.sequential:
             if years_since is None or passages_left is None:
                 raise ValueError("sequential observation needs years_since and passages_left")

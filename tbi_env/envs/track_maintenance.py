@@ -10,7 +10,6 @@ import gymnasium as gym
 import numpy as np
 
 from tbi_env.envs._threads import limited_threads
-from tbi_env.irregularity import Profile
 from tbi_env.envs.deterioration import DeteriorationModel
 from tbi_env.envs.maintenance import LEAVE, METHODS, MaintenanceModel
 from tbi_env.envs.reward import REWARD_TERMS, RewardFn
@@ -25,6 +24,7 @@ from tbi_env.envs.scenarios import (
     validate_bands,
 )
 from tbi_env.envs.spaces import ActionCodec, ObservationCodec, band_label
+from tbi_env.irregularity import Profile
 
 DEFAULT_BANDS: list[list[float]] = [
     [0.1, 1.0],
@@ -63,12 +63,15 @@ class TrackMaintenanceEnv(gym.Env):
     sequential mode consecutive decisions are `interval_years` apart (default 1 year). Inside a passage the
     solver integrates with a fixed time step `dt` (default 5e-4 s). A wheel at speed `v` samples the rail
     every `v * dt`, so the irregularity handed to the solver is **anti-aliased in the spectral domain**:
-    only wavelengths `lambda >= lambda_c = v * dt * n` are kept (`n` = the model's `steps_per_wavelength`,
-    10), e.g. `lambda_c` = 0.28 / 0.42 / 0.56 m at 200 / 300 / 400 km/h. Shorter waves are outside the
-    model's resolved band: they are still observed and still treated (what a recording car measures, what a
+    only wavelengths `lambda >= lambda_c = v * dt * n` are kept (`n` = `steps_per_wavelength`, default 10),
+    e.g. `lambda_c` = 0.28 / 0.42 / 0.56 m at 200 / 300 / 400 km/h. Against the fully resolved 0.1-150 m
+    band this biases the peak unloading ratio low by at most about 7 % and the car-body acceleration by
+    < 0.1 % (the project's convergence study, `bench/convergence.py`). Shorter waves are outside the model's
+    resolved band: they are still observed and still treated (what a recording car measures, what a
     grinding machine removes), but they do not excite the simulated dynamics. `dt=None` instead resolves the
-    whole first band (`dt = lambda_min / (n v)`, about 1e-4 s: a paper-model passage then takes ~10x longer).
-    `env.unwrapped.resolved_wavelength_min_m()` and `info["resolved_wavelength_min_m"]` give `lambda_c`.
+    whole first band (`dt = lambda_min / (n v)`, about 1e-4 s: a paper-model passage then takes ~5-10x
+    longer). `env.unwrapped.resolved_wavelength_min_m()` and `info["resolved_wavelength_min_m"]` give
+    `lambda_c`.
 
     The model follows Y. Zhang et al., "Vibration of Train-Rail-Bridge Interaction Considering Rail
     Irregularity with Arbitrary Wavelength", Int. J. Engineering 28(4), 2015 (the paper); the
@@ -90,7 +93,7 @@ class TrackMaintenanceEnv(gym.Env):
     50 293 SEK/h) + per band treated, cost per metre x treated length (grinding 4.4 EUR/m = 50 SEK/m,
     tamping 3.5 EUR/m = 40 SEK/m; Swedish LCC code `abdeaitali/rurut`, INNOTRACK D4.5.5, physics.md §5).
     The treated length is the irregularity window, i.e. all track the train runs on in the model
-    (bridge and approach embankments; `env.unwrapped.treated_length_m`, 532 m for the paper model).
+    (bridge and approach embankments; `env.unwrapped.treated_length_m`, 545 m for the paper model).
     All of these are fields of `MaintenanceModel` (argument `maintenance`). Invalid actions (wrong
     shape, values outside {0, 1, 2}, non-integer or non-numeric values) raise `ValueError`.
 
@@ -118,12 +121,16 @@ class TrackMaintenanceEnv(gym.Env):
 
     - `reward_cost = -C / C0`, with `C` the maintenance cost [EUR] and `C0 = 10 000 EUR`;
     - `reward_comfort = -w_c * (a_max / 1.3 m/s^2)^2`, `a_max` the peak vertical acceleration of the
-      central car body, 1.3 m/s^2 the comfort limit (TB 10621, EN 1990 A2 "good"; physics.md §4.3), `w_c = 1`;
-    - `reward_safety = -w_s * (u_max / 0.8)^2 - 5 * [a wheel lost contact]`, `u_max` the peak
-      wheel-unloading ratio (0.8 the transient limit, 0.6 the quasi-static one; physics.md §4.3), `w_s = 2`.
+      central car body, 1.3 m/s^2 the comfort limit (TB 10621, EN 1990 A2 "good"; physics.md §4.3), `w_c = 10`;
+    - `reward_safety = -w_s * (u_max / 0.8)^2 - 10 * [a wheel lost contact]`, `u_max` the peak
+      wheel-unloading ratio (0.8 the transient limit, 0.6 the quasi-static one; physics.md §4.3), `w_s = 4`.
+
+    One decision stands for a maintenance interval (`interval_years`, default 1 year) and its passage for that
+    interval's traffic, so the response penalties price a year of exposure against a one-off cost (at the comfort
+    limit 100 kEUR-equivalent, at the unloading limit 40 kEUR, a wheel jump 100 kEUR more).
 
     A solver failure (divergence, non-finite output) ends the episode with `info["solver_failed"] = True`,
-    the reason in `info["failure_reason"]`, `reward_comfort = 0` and `reward_safety = -20`
+    the reason in `info["failure_reason"]`, `reward_comfort = 0` and `reward_safety = -25`
     (`divergence_penalty`); it never raises inside `step`. All weights, limits and penalties are fields of
     `RewardFn` (argument `reward_fn`); any callable with the same keyword signature returning
     `(total, terms)` can replace it. The terms are in `info` (`reward_cost`, `reward_comfort`,
@@ -146,10 +153,10 @@ class TrackMaintenanceEnv(gym.Env):
     scenario, and every policy can be evaluated on exactly the same passages. A scenario fixes:
 
     - the train speed, uniform on `speed_range_kmh` (default 200-400 km/h, the paper's range);
-    - the track condition per band: post-maintenance quality `q ~ LogNormal(log 0.6, 0.25)`, years since the
-      band was last treated `age ~ U(0, 5)`, growth rate `b = b_nominal * LogNormal(0, 0.3)` (b_nominal 0.3 /yr
+    - the track condition per band: post-maintenance quality `q ~ LogNormal(log 0.5, 0.25)` (median = the
+      as-new floor of the maintenance model), years since the band was last treated `age ~ U(0, 5)`, growth rate `b = b_nominal * LogNormal(0, 0.3)` (b_nominal 0.3 /yr
       below 1 m, 0.2 /yr for 1-25 m, 0.12 /yr for 25-70 m, 0.08 /yr beyond), and amplitude factor
-      `c = q * exp(b * age)` relative to the nominal spectrum (median about 0.9, 5-95 % about 0.5-2.1; the German
+      `c = q * exp(b * age)` relative to the nominal spectrum (median about 0.74, 5-95 % about 0.42-1.8; the German
       high-interference spectrum corresponds to c = 1.64, and the nominal D1 standard deviation of about 1.1 mm is
       inside the EN 13848-5 alert range for 230-300 km/h);
     - a fresh irregularity sample of the nominal spectrum over the full band (random phases on a long
@@ -174,6 +181,7 @@ class TrackMaintenanceEnv(gym.Env):
     | `speed_range_kmh` | `[200.0, 400.0]` | train-speed range [km/h] |
     | `passages` | `1` | passages (decisions) per episode |
     | `dt` | `5e-4` | fixed solver time step [s]; the input is anti-aliased to `lambda >= v * dt * steps_per_wavelength`. `None`: `min(dt_max, lmin / (steps_per_wavelength * v))` per speed, no cut-off |
+    | `steps_per_wavelength` | `10.0` | time steps per shortest simulated wavelength (anti-aliasing criterion; replaces the model's `solver.steps_per_wavelength`); `None`: the model's value |
     | `contact_loss` | `True` | allow wheel-rail separation in the solver |
     | `sample_dx_m` | `0.05` | spacing of the irregularity grid [m] (<= lmin / 2) |
     | `observation_noise` | `0.0` | relative std of the band-RMS measurement noise [1] |
@@ -195,9 +203,11 @@ class TrackMaintenanceEnv(gym.Env):
     method)` (the anti-aliased `Profile` of one band after one method), `passage_profile(action)` (the
     `Profile` `step` simulates: the left-to-right sum of the band components, bit for bit),
     `passage_kwargs()` (the exact keyword arguments besides `irregularity` that `step` passes to
-    `tbi_env.simulate`), `resolved_wavelength_min_m(speed_kmh=None)`, `reward_from_summary(summary, action)` (`(reward, terms)` exactly as
-    `step` computes them), `residual_factor(method, wavelength_m)`, `decode_observation(obs)`,
-    `carbody_acceleration_limit`, `unloading_ratio_limit`, `treated_length_m`, `irregularity_window`.
+    `tbi_env.simulate`: `speed_kmh`, `model` (the env's `ModelConfig`), `dt`, `contact_loss`),
+    `resolved_wavelength_min_m(speed_kmh=None)`, `reward_from_summary(summary, action)` (`(reward, terms)`
+    exactly as `step` computes them), `residual_factor(method, wavelength_m)`, `cost_breakdown(action)`,
+    `decode_observation(obs)`, `observation_scale`, `carbody_acceleration_limit`, `unloading_ratio_limit`,
+    `treated_length_m`, `irregularity_window`, `passage`.
 
     ## Version History
 
@@ -215,6 +225,7 @@ class TrackMaintenanceEnv(gym.Env):
         speed_range_kmh: Sequence[float] = (200.0, 400.0),
         passages: int = 1,
         dt: float | None = 5e-4,
+        steps_per_wavelength: float | None = 10.0,
         contact_loss: bool = True,
         sample_dx_m: float = 0.05,
         observation_noise: float = 0.0,
@@ -229,15 +240,28 @@ class TrackMaintenanceEnv(gym.Env):
         from tbi_env.irregularity import spectrum as _spectrum
 
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
+            raise ValueError(
+                f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}"
+            )
         self.render_mode = render_mode
         self._bands = tuple(validate_bands(DEFAULT_BANDS if bands is None else bands))
         if isinstance(passages, bool) or not isinstance(passages, (int, np.integer)) or passages < 1:
             raise ValueError(f"passages must be an integer >= 1, got {passages!r}")
         self._passages = int(passages)
-        if dt is not None and not (isinstance(dt, (int, float)) and not isinstance(dt, bool) and 0 < dt <= 0.01):
+        if dt is not None and not (
+            isinstance(dt, (int, float)) and not isinstance(dt, bool) and 0 < dt <= 0.01
+        ):
             raise ValueError(f"dt must be None or a time step in (0, 0.01] s, got {dt!r}")
         self._dt = None if dt is None else float(dt)
+        if steps_per_wavelength is not None and not (
+            isinstance(steps_per_wavelength, (int, float))
+            and not isinstance(steps_per_wavelength, bool)
+            and 1.0 <= steps_per_wavelength <= 1000.0
+        ):
+            raise ValueError(
+                f"steps_per_wavelength must be None or a number in [1, 1000], got {steps_per_wavelength!r}"
+            )
+        self._spw_arg = None if steps_per_wavelength is None else float(steps_per_wavelength)
         self._contact_loss = bool(contact_loss)
         if not (isinstance(sample_dx_m, (int, float)) and 0 < sample_dx_m <= self._bands[0][0] / 2):
             raise ValueError(
@@ -247,7 +271,9 @@ class TrackMaintenanceEnv(gym.Env):
         if not (isinstance(observation_noise, (int, float)) and 0 <= observation_noise < np.inf):
             raise ValueError(f"observation_noise must be a finite number >= 0, got {observation_noise!r}")
         self._noise = float(observation_noise)
-        if max_threads is not None and (isinstance(max_threads, bool) or not isinstance(max_threads, int) or max_threads < 1):
+        if max_threads is not None and (
+            isinstance(max_threads, bool) or not isinstance(max_threads, int) or max_threads < 1
+        ):
             raise ValueError(f"max_threads must be None or an integer >= 1, got {max_threads!r}")
         self._max_threads = max_threads
 
@@ -263,14 +289,16 @@ class TrackMaintenanceEnv(gym.Env):
 
         # the solver model and the irregularity window it needs
         self._model_arg = model
-        self._model_cfg = self._load_model(model)
+        self._model_cfg = self._load_model(model, self._spw_arg)
         self._x0, self._length = self._wheel_path_window(self._model_cfg)
         if treated_length_m is None:
             self._treated_length = float(self._length)
         elif isinstance(treated_length_m, (int, float)) and 0 <= treated_length_m < np.inf:
             self._treated_length = float(treated_length_m)
         else:
-            raise ValueError(f"treated_length_m must be None or a finite number >= 0 [m], got {treated_length_m!r}")
+            raise ValueError(
+                f"treated_length_m must be None or a finite number >= 0 [m], got {treated_length_m!r}"
+            )
 
         self._nominal_rms_m = np.array([self._spectrum.rms(b) for b in self._bands])
         self._action_codec = ActionCodec(len(self._bands))
@@ -300,14 +328,30 @@ class TrackMaintenanceEnv(gym.Env):
 
     # ------------------------------------------------------------------------------------ model
     @staticmethod
-    def _load_model(model: Any):
+    def _load_model(model: Any, steps_per_wavelength: float | None):
+        """The ModelConfig the env simulates: loaded once, with the env's resolution criterion.
+
+        ``steps_per_wavelength`` replaces ``solver.steps_per_wavelength`` (it only sets the anti-aliasing
+        cut-off, ``dt=None``'s step and the solver's under-resolution warning; with a fixed ``dt`` the dynamics
+        do not depend on it).
+        """
+        import dataclasses
+
         import tbi_env
 
         if isinstance(model, str):
-            return tbi_env.load_model(model)
-        if hasattr(model, "solver") and hasattr(model, "bridge"):
-            return model
-        raise TypeError(f"model must be a preset name, a TOML path or a ModelConfig, got {type(model).__name__}")
+            cfg = tbi_env.load_model(model)
+        elif hasattr(model, "solver") and hasattr(model, "bridge"):
+            cfg = model
+        else:
+            raise TypeError(
+                f"model must be a preset name, a TOML path or a ModelConfig, got {type(model).__name__}"
+            )
+        if steps_per_wavelength is not None and cfg.solver.steps_per_wavelength != steps_per_wavelength:
+            cfg = dataclasses.replace(
+                cfg, solver=dataclasses.replace(cfg.solver, steps_per_wavelength=float(steps_per_wavelength))
+            )
+        return cfg
 
     def _wheel_path_window(self, cfg) -> tuple[float, float]:
         """(x0, length) [m] of the irregularity window: the modelled rail, extended if needed to every
@@ -449,7 +493,9 @@ class TrackMaintenanceEnv(gym.Env):
     # ------------------------------------------------------------------------------ maintenance
     def _factors(self, action: np.ndarray) -> dict[tuple[float, float], Any]:
         return {
-            band: self.maintenance.band_factor(int(m), float(self._rms_now_m[k]), float(self._nominal_rms_m[k]))
+            band: self.maintenance.band_factor(
+                int(m), float(self._rms_now_m[k]), float(self._nominal_rms_m[k])
+            )
             for k, (band, m) in enumerate(zip(self._bands, action, strict=True))
             if m != LEAVE
         }
@@ -471,11 +517,17 @@ class TrackMaintenanceEnv(gym.Env):
         summed left to right in band order (bit for bit).
         """
         self._require_reset()
-        if isinstance(band_index, bool) or not isinstance(band_index, (int, np.integer)) or not (
-            0 <= band_index < self.n_bands
+        if (
+            isinstance(band_index, bool)
+            or not isinstance(band_index, (int, np.integer))
+            or not (0 <= band_index < self.n_bands)
         ):
             raise ValueError(f"band_index must be an integer in [0, {self.n_bands - 1}], got {band_index!r}")
-        if isinstance(method, bool) or not isinstance(method, (int, np.integer)) or not 0 <= method < len(METHODS):
+        if (
+            isinstance(method, bool)
+            or not isinstance(method, (int, np.integer))
+            or not 0 <= method < len(METHODS)
+        ):
             raise ValueError(f"method must be 0 (leave), 1 (grind) or 2 (tamp), got {method!r}")
         band = self._bands[band_index]
         lam_c = self.resolved_wavelength_min_m()
@@ -487,7 +539,9 @@ class TrackMaintenanceEnv(gym.Env):
             part = part.scaled(
                 {
                     band: self.maintenance.band_factor(
-                        int(method), float(self._rms_now_m[band_index]), float(self._nominal_rms_m[band_index])
+                        int(method),
+                        float(self._rms_now_m[band_index]),
+                        float(self._nominal_rms_m[band_index]),
                     )
                 }
             )
@@ -516,7 +570,7 @@ class TrackMaintenanceEnv(gym.Env):
     def resolved_wavelength_min_m(self, speed_kmh: float | None = None) -> float:
         """Shortest wavelength passed to the solver [m] at ``speed_kmh`` (default: the next passage's speed).
 
-        ``lambda_c = v * dt * n`` with ``n`` the model's ``solver.steps_per_wavelength`` (anti-aliasing: the solver
+        ``lambda_c = v * dt * n`` with ``n`` = ``steps_per_wavelength`` (anti-aliasing: the solver
         gets at least n time steps per wavelength), and never below the first band's lower edge. With ``dt=None``
         the step itself resolves the first band, so ``lambda_c = bands[0][0]``.
         """
@@ -542,7 +596,7 @@ class TrackMaintenanceEnv(gym.Env):
         self._require_reset()
         return {
             "speed_kmh": float(self._speed_kmh),
-            "model": self._model_arg,
+            "model": self._model_cfg,
             "dt": self._resolved_dt(self._speed_kmh),
             "contact_loss": self._contact_loss,
         }
@@ -565,11 +619,15 @@ class TrackMaintenanceEnv(gym.Env):
         if nonfinite:
             return None, None, f"non-finite solver output: {nonfinite}"
         # other undefined entries (e.g. a maximum over an empty set) become None: JSON-able and == comparable
-        summary = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in summary.items()}
+        summary = {
+            k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in summary.items()
+        }
         return res, summary, ""
 
     # ----------------------------------------------------------------------------------- reward
-    def reward_from_summary(self, summary: Mapping[str, Any] | None, action: Any) -> tuple[float, dict[str, float]]:
+    def reward_from_summary(
+        self, summary: Mapping[str, Any] | None, action: Any
+    ) -> tuple[float, dict[str, float]]:
         """``(reward, terms)`` for a solver summary and an action, exactly as ``step`` computes them.
 
         ``summary=None`` (or one with non-finite values) is treated as a solver failure.
@@ -632,7 +690,9 @@ class TrackMaintenanceEnv(gym.Env):
     def _observe(self) -> np.ndarray:
         rms_mm = 1e3 * self._rms_now_m
         if self._noise > 0:
-            rms_mm = rms_mm * np.maximum(0.0, 1.0 + self._noise * self._noise_rng.standard_normal(self.n_bands))
+            rms_mm = rms_mm * np.maximum(
+                0.0, 1.0 + self._noise * self._noise_rng.standard_normal(self.n_bands)
+            )
         return self._obs_codec.encode(
             rms_mm, self._speed_kmh, self._years_since, self._passages - self._passage
         )
@@ -647,13 +707,20 @@ class TrackMaintenanceEnv(gym.Env):
         if "scenario" in options:
             split, index = check_scenario(options.get("split", DEFAULT_SPLIT), options["scenario"])
         elif "split" in options:
-            raise ValueError("options['split'] needs options['scenario'] (the scenario index within the split)")
+            raise ValueError(
+                "options['split'] needs options['scenario'] (the scenario index within the split)"
+            )
         else:
             split, index = "train", int(self.np_random.integers(0, SPLIT_SIZES["train"]))
         self._load_scenario(split, index)
         self._last = None
         if self.render_mode is not None:
-            self._last = {"profile_before": self._sample.profile(), "profile_after": None, "result": None, "info": None}
+            self._last = {
+                "profile_before": self._sample.profile(),
+                "profile_after": None,
+                "result": None,
+                "info": None,
+            }
         obs = self._observe()
         info = {
             "scenario": self._scenario.to_dict(),
@@ -686,7 +753,9 @@ class TrackMaintenanceEnv(gym.Env):
             {
                 "maintenance_cost_eur": cost["maintenance_cost_eur"],
                 "cost": cost,
-                "carbody_acceleration_max": math.nan if failed else float(summary["carbody_acceleration_max"]),
+                "carbody_acceleration_max": math.nan
+                if failed
+                else float(summary["carbody_acceleration_max"]),
                 "unloading_ratio_max": math.nan if failed else float(summary["unloading_ratio_max"]),
                 "contact_lost": False if failed else bool(summary["contact_lost"]),
                 "summary": {} if failed else summary,

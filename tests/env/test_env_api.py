@@ -113,9 +113,23 @@ def test_step__types_terminated_and_info_keys():
     assert term is True and trunc is False and type(rew) is float
     assert obs.dtype == np.float32 and obs.shape == (9,)
     for key in (
-        "reward_cost", "reward_comfort", "reward_safety", "maintenance_cost_eur", "cost", "carbody_acceleration_max",
-        "unloading_ratio_max", "contact_lost", "summary", "speed_kmh", "band_rms_true_mm", "band_rms_true_after_mm",
-        "action", "scenario", "passage", "solver_failed", "failure_reason",
+        "reward_cost",
+        "reward_comfort",
+        "reward_safety",
+        "maintenance_cost_eur",
+        "cost",
+        "carbody_acceleration_max",
+        "unloading_ratio_max",
+        "contact_lost",
+        "summary",
+        "speed_kmh",
+        "band_rms_true_mm",
+        "band_rms_true_after_mm",
+        "action",
+        "scenario",
+        "passage",
+        "solver_failed",
+        "failure_reason",
     ):
         assert key in info, key
     assert type(info["contact_lost"]) is bool and type(info["solver_failed"]) is bool
@@ -174,7 +188,16 @@ def test_step__bad_action_refused_with_clear_error(make_small, action, match):
 def test_step__integral_floats_and_numpy_ints_accepted(make_small):
     env = make_small()
     env.reset(seed=0)
-    assert env._action_codec.decode(np.array([1.0, 2.0, 0, 0, 0, 0, 0, 0])).tolist() == [1, 2, 0, 0, 0, 0, 0, 0]
+    assert env._action_codec.decode(np.array([1.0, 2.0, 0, 0, 0, 0, 0, 0])).tolist() == [
+        1,
+        2,
+        0,
+        0,
+        0,
+        0,
+        0,
+        0,
+    ]
     assert env._action_codec.decode(np.array([1, 2, 0, 0, 0, 0, 0, 0], dtype=np.int8)).dtype == np.int64
 
 

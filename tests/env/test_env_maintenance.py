@@ -64,7 +64,9 @@ def test_effect__grinding_short_waves_tamping_d1(make_small):
 def test_residual_factor__closed_form_values():
     m = MaintenanceModel()
     lam = np.array([0.01, 1.0, 2.0, 100.0])
-    np.testing.assert_allclose(m.residual(GRIND, lam), [1 - 0.8 / (1 + 1e-8), 0.6, 1 - 0.8 / 17, 1 - 0.8 / (1 + 1e8)])
+    np.testing.assert_allclose(
+        m.residual(GRIND, lam), [1 - 0.8 / (1 + 1e-8), 0.6, 1 - 0.8 / 17, 1 - 0.8 / (1 + 1e8)]
+    )
     lo, hi = 3.0, 25.0
     x = np.array([3.0, np.sqrt(75.0), 25.0, 50.0])
     h = 1 / (1 + (lo / x) ** 4) / (1 + (x / hi) ** 2)
@@ -87,10 +89,14 @@ def test_cost__breakdown_by_hand(make_small):
     L = env.treated_length_m
     c = env.cost_breakdown([GRIND, TAMP, TAMP, LEAVE, LEAVE, LEAVE, LEAVE, GRIND])
     assert c["cost_mobilisation_grind_eur"] == 5000.0 and c["cost_mobilisation_tamp_eur"] == 5000.0
-    assert c["cost_grind_eur"] == pytest.approx(2 * 4.4 * L) and c["cost_tamp_eur"] == pytest.approx(2 * 3.5 * L)
+    assert c["cost_grind_eur"] == pytest.approx(2 * 4.4 * L) and c["cost_tamp_eur"] == pytest.approx(
+        2 * 3.5 * L
+    )
     assert c["maintenance_cost_eur"] == pytest.approx(10000 + 8.8 * L + 7.0 * L)
     assert env.cost_breakdown([LEAVE] * 8)["maintenance_cost_eur"] == 0.0
-    env2 = make_small(treated_length_m=1000.0, maintenance={"mobilisation_cost_eur": {"grind": 1.0, "tamp": 2.0}})
+    env2 = make_small(
+        treated_length_m=1000.0, maintenance={"mobilisation_cost_eur": {"grind": 1.0, "tamp": 2.0}}
+    )
     c2 = env2.cost_breakdown([TAMP] + [LEAVE] * 7)
     assert c2["maintenance_cost_eur"] == pytest.approx(2.0 + 3500.0)
 
@@ -155,11 +161,14 @@ def test_hooks__have_no_side_effect_on_the_env_rng(make_small):
     env.treated_sample([1] * 8)
     env.band_component(3, TAMP)
     kw = env.passage_kwargs()
-    env.reward_from_summary({"carbody_acceleration_max": 0.1, "unloading_ratio_max": 0.2, "contact_lost": False}, [0] * 8)
+    env.reward_from_summary(
+        {"carbody_acceleration_max": 0.1, "unloading_ratio_max": 0.2, "contact_lost": False}, [0] * 8
+    )
     _ = env.band_rms_true_mm, env.speed_kmh, env.scenario_id, env.band_condition, env.years_since_treated
     assert env.np_random.bit_generator.state == state and env.spectral_sample is sample
     assert set(kw) == {"speed_kmh", "model", "dt", "contact_loss"} and isinstance(kw["dt"], float)
-    assert kw["speed_kmh"] == env.speed_kmh and kw["model"] == "small"
+    assert kw["speed_kmh"] == env.speed_kmh and kw["model"].name == "small"
+    assert kw["model"].solver.steps_per_wavelength == 10.0  # the env's anti-aliasing criterion
 
 
 def test_passage_kwargs__are_exactly_what_step_solves(make_small):

@@ -63,7 +63,13 @@ def test_docs_environment_md__contains_the_class_docstring():
     text = (ROOT / "docs" / "environment.md").read_text()
     assert doc in text
     for section in (
-        "## Description", "## Action Space", "## Observation Space", "## Rewards", "## Starting State",
-        "## Episode End", "## Arguments", "## Version History",
+        "## Description",
+        "## Action Space",
+        "## Observation Space",
+        "## Rewards",
+        "## Starting State",
+        "## Episode End",
+        "## Arguments",
+        "## Version History",
     ):
         assert section in doc

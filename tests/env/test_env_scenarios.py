@@ -67,7 +67,7 @@ def test_split_sizes__and_index_validation(make_small):
 
 
 def test_condition_distribution__documented_quantiles():
-    """Median about 0.9 and a 5-95 % range of about 0.5-2.1 (the docstring's numbers)."""
+    """Median about 0.74 and a 5-95 % range of about 0.42-1.8 (the docstring's numbers)."""
     from tbi_env.envs import DeteriorationModel, ScenarioGenerator
     from tbi_env.envs.track_maintenance import DEFAULT_BANDS
 
@@ -76,4 +76,4 @@ def test_condition_distribution__documented_quantiles():
     rng = np.random.default_rng(0)
     c = np.concatenate([gen.draw_condition(rng, rates, det.growth_rate_sigma).factors for _ in range(4000)])
     q = np.quantile(c, [0.05, 0.5, 0.95])
-    assert 0.4 < q[0] < 0.6 and 0.8 < q[1] < 1.0 and 1.8 < q[2] < 2.4, q
+    assert 0.37 < q[0] < 0.47 and 0.68 < q[1] < 0.80 and 1.65 < q[2] < 1.95, q

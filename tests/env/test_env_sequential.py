@@ -13,7 +13,9 @@ def test_sequential__three_passages_deteriorate_and_terminate(make_small):
     n = env.n_bands
     obs, info = env.reset(options={"scenario": 2})
     assert obs.shape == (2 * n + 2,) and env.observation_space.contains(obs)
-    assert env.observation_names[n + 1 :] == [f"years_since_{b[0]:g}-{b[1]:g}m" for b in env.bands] + ["passages_left"]
+    assert env.observation_names[n + 1 :] == [f"years_since_{b[0]:g}-{b[1]:g}m" for b in env.bands] + [
+        "passages_left"
+    ]
     years0 = env.years_since_treated
     rates = env._rates.copy()
     interval = env.deterioration.interval_years
@@ -30,7 +32,9 @@ def test_sequential__three_passages_deteriorate_and_terminate(make_small):
         growth = np.exp(rates * interval)
         # untreated bands: RMS grows by exp(b * dt) exactly, phases unchanged
         untreated = np.array(action) == LEAVE
-        np.testing.assert_allclose(env.band_rms_true_mm[untreated], (rms_before * growth)[untreated], rtol=1e-9)
+        np.testing.assert_allclose(
+            env.band_rms_true_mm[untreated], (rms_before * growth)[untreated], rtol=1e-9
+        )
         np.testing.assert_array_equal(env.spectral_sample.turns, sample_before.turns)
         # treated band: restored (reduced) first, then one interval of growth
         assert after[1] <= rms_before[1]
