@@ -84,7 +84,7 @@ def env_study(args, model) -> dict:
     """The RL environment's setting (lead decision 18:05): a fixed dt with the input anti-aliased to
     λ ≥ λc = v · steps_per_wavelength · dt, against the full band fully resolved (dt_ref = λmin/(20 v)).
     Also the band cut at λc run at dt_ref, which separates the truncation error from the dt error."""
-    n_spw = model.solver.steps_per_wavelength
+    n_spw = args.env_steps_per_wavelength or model.solver.steps_per_wavelength
     full = (args.env_band[0], args.env_band[1])
     out = {"band_m": list(full), "steps_per_wavelength": n_spw, "seeds": list(args.env_seeds), "cases": []}
     for seed in args.env_seeds:
@@ -159,6 +159,8 @@ def main(argv=None) -> int:
     ap.add_argument("--env-band", type=float, nargs=2, default=[0.1, 150.0])
     ap.add_argument("--env-seeds", type=int, nargs="+", default=[1])
     ap.add_argument("--spectrum", default="german-low")
+    ap.add_argument("--env-steps-per-wavelength", type=float, default=None,
+                    help="n of the anti-aliasing cut λc = v·n·dt (default: the model's solver.steps_per_wavelength)")
     ap.add_argument("--plot-from", default=None, help="only plot an earlier dt study's JSON (with --plot-out)")
     ap.add_argument("--plot-out", default="convergence.png")
     args = ap.parse_args(argv)
