@@ -285,6 +285,346 @@ def fast_solve(FD, y, lo, hi):  # pragma: no cover - numba
         p3 = q3
 
 
+@njit(cache=True, fastmath={"contract"})
+def _fwd_block(FD, b, s0, s1, s2, s3, p0, p1, p2, p3):  # pragma: no cover - numba
+    """One forward step of :func:`fast_solve`: Dinv_b s − E_b p."""
+    c0 = FD[b, 0, 0, 0] * s0
+    c1 = FD[b, 0, 1, 0] * s0 + FD[b, 0, 1, 1] * s1
+    c2 = FD[b, 0, 2, 0] * s0 + FD[b, 0, 2, 1] * s1 + FD[b, 0, 2, 2] * s2
+    c3 = FD[b, 0, 3, 0] * s0 + FD[b, 0, 3, 1] * s1 + FD[b, 0, 3, 2] * s2 + FD[b, 0, 3, 3] * s3
+    q0 = c0 - ((FD[b, 1, 0, 0] * p0 + FD[b, 1, 0, 1] * p1) + (FD[b, 1, 0, 2] * p2 + FD[b, 1, 0, 3] * p3))
+    q1 = c1 - ((FD[b, 1, 1, 0] * p0 + FD[b, 1, 1, 1] * p1) + (FD[b, 1, 1, 2] * p2 + FD[b, 1, 1, 3] * p3))
+    q2 = c2 - ((FD[b, 1, 2, 0] * p0 + FD[b, 1, 2, 1] * p1) + (FD[b, 1, 2, 2] * p2 + FD[b, 1, 2, 3] * p3))
+    q3 = c3 - ((FD[b, 1, 3, 0] * p0 + FD[b, 1, 3, 1] * p1) + (FD[b, 1, 3, 2] * p2 + FD[b, 1, 3, 3] * p3))
+    return q0, q1, q2, q3
+
+
+@njit(cache=True, fastmath={"contract"})
+def _bwd_block(FD, b, y0, y1, y2, y3, p0, p1, p2, p3):  # pragma: no cover - numba
+    """One backward step of :func:`fast_solve`: Dinv_bᵀ y − F_b p."""
+    c0 = FD[b, 0, 0, 0] * y0 + FD[b, 0, 1, 0] * y1 + FD[b, 0, 2, 0] * y2 + FD[b, 0, 3, 0] * y3
+    c1 = FD[b, 0, 1, 1] * y1 + FD[b, 0, 2, 1] * y2 + FD[b, 0, 3, 1] * y3
+    c2 = FD[b, 0, 2, 2] * y2 + FD[b, 0, 3, 2] * y3
+    c3 = FD[b, 0, 3, 3] * y3
+    q0 = c0 - ((FD[b, 2, 0, 0] * p0 + FD[b, 2, 0, 1] * p1) + (FD[b, 2, 0, 2] * p2 + FD[b, 2, 0, 3] * p3))
+    q1 = c1 - ((FD[b, 2, 1, 0] * p0 + FD[b, 2, 1, 1] * p1) + (FD[b, 2, 1, 2] * p2 + FD[b, 2, 1, 3] * p3))
+    q2 = c2 - ((FD[b, 2, 2, 0] * p0 + FD[b, 2, 2, 1] * p1) + (FD[b, 2, 2, 2] * p2 + FD[b, 2, 2, 3] * p3))
+    q3 = c3 - ((FD[b, 2, 3, 0] * p0 + FD[b, 2, 3, 1] * p1) + (FD[b, 2, 3, 2] * p2 + FD[b, 2, 3, 3] * p3))
+    return q0, q1, q2, q3
+
+
+@njit(cache=True, fastmath={"contract"})
+def fused_rhs_forward(FD, TM, TC, segs, w1, w2, fx, bs, y, lo, hi):  # pragma: no cover - numba
+    """Effective load ``bs = M w1 + C w2 + fx`` and the forward sweep ``y = L⁻¹ bs`` in one pass.
+
+    M and C block rows come by runs ``segs`` (first block, end block, type) of equal type; the 96
+    coefficients of a run are loaded once (generated code: 12 columns × 4 rows, M and C).
+    """
+    p0 = 0.0
+    p1 = 0.0
+    p2 = 0.0
+    p3 = 0.0
+    for sg in range(segs.shape[0]):
+        s = max(segs[sg, 0], lo)
+        e = min(segs[sg, 1], hi + 1)
+        if s >= e:
+            continue
+        t = segs[sg, 2]
+        m0_0 = TM[t, 0, 0]
+        c0_0 = TC[t, 0, 0]
+        m0_1 = TM[t, 0, 1]
+        c0_1 = TC[t, 0, 1]
+        m0_2 = TM[t, 0, 2]
+        c0_2 = TC[t, 0, 2]
+        m0_3 = TM[t, 0, 3]
+        c0_3 = TC[t, 0, 3]
+        m1_0 = TM[t, 1, 0]
+        c1_0 = TC[t, 1, 0]
+        m1_1 = TM[t, 1, 1]
+        c1_1 = TC[t, 1, 1]
+        m1_2 = TM[t, 1, 2]
+        c1_2 = TC[t, 1, 2]
+        m1_3 = TM[t, 1, 3]
+        c1_3 = TC[t, 1, 3]
+        m2_0 = TM[t, 2, 0]
+        c2_0 = TC[t, 2, 0]
+        m2_1 = TM[t, 2, 1]
+        c2_1 = TC[t, 2, 1]
+        m2_2 = TM[t, 2, 2]
+        c2_2 = TC[t, 2, 2]
+        m2_3 = TM[t, 2, 3]
+        c2_3 = TC[t, 2, 3]
+        m3_0 = TM[t, 3, 0]
+        c3_0 = TC[t, 3, 0]
+        m3_1 = TM[t, 3, 1]
+        c3_1 = TC[t, 3, 1]
+        m3_2 = TM[t, 3, 2]
+        c3_2 = TC[t, 3, 2]
+        m3_3 = TM[t, 3, 3]
+        c3_3 = TC[t, 3, 3]
+        m4_0 = TM[t, 4, 0]
+        c4_0 = TC[t, 4, 0]
+        m4_1 = TM[t, 4, 1]
+        c4_1 = TC[t, 4, 1]
+        m4_2 = TM[t, 4, 2]
+        c4_2 = TC[t, 4, 2]
+        m4_3 = TM[t, 4, 3]
+        c4_3 = TC[t, 4, 3]
+        m5_0 = TM[t, 5, 0]
+        c5_0 = TC[t, 5, 0]
+        m5_1 = TM[t, 5, 1]
+        c5_1 = TC[t, 5, 1]
+        m5_2 = TM[t, 5, 2]
+        c5_2 = TC[t, 5, 2]
+        m5_3 = TM[t, 5, 3]
+        c5_3 = TC[t, 5, 3]
+        m6_0 = TM[t, 6, 0]
+        c6_0 = TC[t, 6, 0]
+        m6_1 = TM[t, 6, 1]
+        c6_1 = TC[t, 6, 1]
+        m6_2 = TM[t, 6, 2]
+        c6_2 = TC[t, 6, 2]
+        m6_3 = TM[t, 6, 3]
+        c6_3 = TC[t, 6, 3]
+        m7_0 = TM[t, 7, 0]
+        c7_0 = TC[t, 7, 0]
+        m7_1 = TM[t, 7, 1]
+        c7_1 = TC[t, 7, 1]
+        m7_2 = TM[t, 7, 2]
+        c7_2 = TC[t, 7, 2]
+        m7_3 = TM[t, 7, 3]
+        c7_3 = TC[t, 7, 3]
+        m8_0 = TM[t, 8, 0]
+        c8_0 = TC[t, 8, 0]
+        m8_1 = TM[t, 8, 1]
+        c8_1 = TC[t, 8, 1]
+        m8_2 = TM[t, 8, 2]
+        c8_2 = TC[t, 8, 2]
+        m8_3 = TM[t, 8, 3]
+        c8_3 = TC[t, 8, 3]
+        m9_0 = TM[t, 9, 0]
+        c9_0 = TC[t, 9, 0]
+        m9_1 = TM[t, 9, 1]
+        c9_1 = TC[t, 9, 1]
+        m9_2 = TM[t, 9, 2]
+        c9_2 = TC[t, 9, 2]
+        m9_3 = TM[t, 9, 3]
+        c9_3 = TC[t, 9, 3]
+        m10_0 = TM[t, 10, 0]
+        c10_0 = TC[t, 10, 0]
+        m10_1 = TM[t, 10, 1]
+        c10_1 = TC[t, 10, 1]
+        m10_2 = TM[t, 10, 2]
+        c10_2 = TC[t, 10, 2]
+        m10_3 = TM[t, 10, 3]
+        c10_3 = TC[t, 10, 3]
+        m11_0 = TM[t, 11, 0]
+        c11_0 = TC[t, 11, 0]
+        m11_1 = TM[t, 11, 1]
+        c11_1 = TC[t, 11, 1]
+        m11_2 = TM[t, 11, 2]
+        c11_2 = TC[t, 11, 2]
+        m11_3 = TM[t, 11, 3]
+        c11_3 = TC[t, 11, 3]
+        for b in range(s, e):
+            o = 4 * b
+            x0 = w1[o + 0]
+            z0 = w2[o + 0]
+            x1 = w1[o + 1]
+            z1 = w2[o + 1]
+            x2 = w1[o + 2]
+            z2 = w2[o + 2]
+            x3 = w1[o + 3]
+            z3 = w2[o + 3]
+            x4 = w1[o + 4]
+            z4 = w2[o + 4]
+            x5 = w1[o + 5]
+            z5 = w2[o + 5]
+            x6 = w1[o + 6]
+            z6 = w2[o + 6]
+            x7 = w1[o + 7]
+            z7 = w2[o + 7]
+            x8 = w1[o + 8]
+            z8 = w2[o + 8]
+            x9 = w1[o + 9]
+            z9 = w2[o + 9]
+            x10 = w1[o + 10]
+            z10 = w2[o + 10]
+            x11 = w1[o + 11]
+            z11 = w2[o + 11]
+            s0 = (
+                fx[o + 4]
+                + m0_0 * x0
+                + c0_0 * z0
+                + m1_0 * x1
+                + c1_0 * z1
+                + m2_0 * x2
+                + c2_0 * z2
+                + m3_0 * x3
+                + c3_0 * z3
+                + m4_0 * x4
+                + c4_0 * z4
+                + m5_0 * x5
+                + c5_0 * z5
+                + m6_0 * x6
+                + c6_0 * z6
+                + m7_0 * x7
+                + c7_0 * z7
+                + m8_0 * x8
+                + c8_0 * z8
+                + m9_0 * x9
+                + c9_0 * z9
+                + m10_0 * x10
+                + c10_0 * z10
+                + m11_0 * x11
+                + c11_0 * z11
+            )
+            s1 = (
+                fx[o + 5]
+                + m0_1 * x0
+                + c0_1 * z0
+                + m1_1 * x1
+                + c1_1 * z1
+                + m2_1 * x2
+                + c2_1 * z2
+                + m3_1 * x3
+                + c3_1 * z3
+                + m4_1 * x4
+                + c4_1 * z4
+                + m5_1 * x5
+                + c5_1 * z5
+                + m6_1 * x6
+                + c6_1 * z6
+                + m7_1 * x7
+                + c7_1 * z7
+                + m8_1 * x8
+                + c8_1 * z8
+                + m9_1 * x9
+                + c9_1 * z9
+                + m10_1 * x10
+                + c10_1 * z10
+                + m11_1 * x11
+                + c11_1 * z11
+            )
+            s2 = (
+                fx[o + 6]
+                + m0_2 * x0
+                + c0_2 * z0
+                + m1_2 * x1
+                + c1_2 * z1
+                + m2_2 * x2
+                + c2_2 * z2
+                + m3_2 * x3
+                + c3_2 * z3
+                + m4_2 * x4
+                + c4_2 * z4
+                + m5_2 * x5
+                + c5_2 * z5
+                + m6_2 * x6
+                + c6_2 * z6
+                + m7_2 * x7
+                + c7_2 * z7
+                + m8_2 * x8
+                + c8_2 * z8
+                + m9_2 * x9
+                + c9_2 * z9
+                + m10_2 * x10
+                + c10_2 * z10
+                + m11_2 * x11
+                + c11_2 * z11
+            )
+            s3 = (
+                fx[o + 7]
+                + m0_3 * x0
+                + c0_3 * z0
+                + m1_3 * x1
+                + c1_3 * z1
+                + m2_3 * x2
+                + c2_3 * z2
+                + m3_3 * x3
+                + c3_3 * z3
+                + m4_3 * x4
+                + c4_3 * z4
+                + m5_3 * x5
+                + c5_3 * z5
+                + m6_3 * x6
+                + c6_3 * z6
+                + m7_3 * x7
+                + c7_3 * z7
+                + m8_3 * x8
+                + c8_3 * z8
+                + m9_3 * x9
+                + c9_3 * z9
+                + m10_3 * x10
+                + c10_3 * z10
+                + m11_3 * x11
+                + c11_3 * z11
+            )
+            bs[o + 4] = s0
+            bs[o + 5] = s1
+            bs[o + 6] = s2
+            bs[o + 7] = s3
+            p0, p1, p2, p3 = _fwd_block(FD, b, s0, s1, s2, s3, p0, p1, p2, p3)
+            y[o + 4] = p0
+            y[o + 5] = p1
+            y[o + 6] = p2
+            y[o + 7] = p3
+
+
+@njit(cache=True, fastmath={"contract"})
+def solve_forward(FD, y, lo, hi):  # pragma: no cover - numba
+    p0 = 0.0
+    p1 = 0.0
+    p2 = 0.0
+    p3 = 0.0
+    for b in range(lo, hi + 1):
+        o = 4 * b + 4
+        p0, p1, p2, p3 = _fwd_block(FD, b, y[o], y[o + 1], y[o + 2], y[o + 3], p0, p1, p2, p3)
+        y[o] = p0
+        y[o + 1] = p1
+        y[o + 2] = p2
+        y[o + 3] = p3
+
+
+@njit(cache=True, fastmath={"contract"})
+def solve_backward(FD, y, lo, hi):  # pragma: no cover - numba
+    p0 = 0.0
+    p1 = 0.0
+    p2 = 0.0
+    p3 = 0.0
+    for b in range(hi, lo - 1, -1):
+        o = 4 * b + 4
+        p0, p1, p2, p3 = _bwd_block(FD, b, y[o], y[o + 1], y[o + 2], y[o + 3], p0, p1, p2, p3)
+        y[o] = p0
+        y[o + 1] = p1
+        y[o + 2] = p2
+        y[o + 3] = p3
+
+
+@njit(cache=True, fastmath={"contract"})
+def backward_update(FD, y, u, v, a, w1, w2, coef, lo, hi):  # pragma: no cover - numba
+    """Backward sweep ``u₊ = L⁻ᵀ y`` fused with the Newmark update of (u, v, a) and the next step's
+    ``w1 = a0 u + a2 v + a3 a``, ``w2 = a1 u + a4 v + a5 a`` of each block."""
+    a0, a1, a2, a3, a4, a5, a6, a7 = coef[0], coef[1], coef[2], coef[3], coef[4], coef[5], coef[6], coef[7]
+    p0 = 0.0
+    p1 = 0.0
+    p2 = 0.0
+    p3 = 0.0
+    for b in range(hi, lo - 1, -1):
+        o = 4 * b + 4
+        p0, p1, p2, p3 = _bwd_block(FD, b, y[o], y[o + 1], y[o + 2], y[o + 3], p0, p1, p2, p3)
+        for i in range(4):
+            x = p0 if i == 0 else (p1 if i == 1 else (p2 if i == 2 else p3))
+            q = o + i
+            an = a0 * (x - u[q]) - a2 * v[q] - a3 * a[q]
+            vn = v[q] + a6 * a[q] + a7 * an
+            u[q] = x
+            v[q] = vn
+            a[q] = an
+            w1[q] = a0 * x + a2 * vn + a3 * an
+            w2[q] = a1 * x + a4 * vn + a5 * an
+
+
 @njit(cache=True)
 def fast_symv2(RM, RC, w1, w2, out, lo, hi):  # pragma: no cover - numba
     """out_b = Σ_k RM[b,k,:] w1[4b + k] + RC[b,k,:] w2[4b + k], k < 12 (blocks b−1, b, b+1), on lo..hi.
@@ -449,7 +789,7 @@ def passage_kernel(
     FD,
     TM,
     TC,
-    btype,
+    segs,
     rail_pos,
     x_nodes,
     node_block,
@@ -518,6 +858,8 @@ def passage_kernel(
     w2 = np.zeros(ns)
     bs = np.zeros(ns)
     un = np.zeros(ns)
+    fx = np.zeros(ns)
+    wv_hi = -1
     bv = np.empty(nd)
     v0 = np.zeros((nveh, nd))
     g0 = np.empty(nc)
@@ -587,38 +929,22 @@ def passage_kernel(
                 chg[j] = code != eprev[j]
                 eprev[j] = code
         if step > 0:
-            # ---- 1. effective loads ----
-            for i in range(4 * blo, 4 * bhi + 8):
-                w1[i] = a0 * u[i] + a2 * v[i] + a3 * a[i]
-                w2[i] = a1 * u[i] + a4 * v[i] + a5 * a[i]
-            for b in range(blo, bhi + 1):
-                o = 4 * b
-                tb = btype[b]
-                s0 = 0.0
-                s1 = 0.0
-                s2 = 0.0
-                s3 = 0.0
-                for k in range(12):
-                    x1 = w1[o + k]
-                    x2_ = w2[o + k]
-                    s0 += TM[tb, k, 0] * x1 + TC[tb, k, 0] * x2_
-                    s1 += TM[tb, k, 1] * x1 + TC[tb, k, 1] * x2_
-                    s2 += TM[tb, k, 2] * x1 + TC[tb, k, 2] * x2_
-                    s3 += TM[tb, k, 3] * x1 + TC[tb, k, 3] * x2_
-                bs[o + 4] = s0
-                bs[o + 5] = s1
-                bs[o + 6] = s2
-                bs[o + 7] = s3
-                un[o + 4] = s0
-                un[o + 5] = s1
-                un[o + 6] = s2
-                un[o + 7] = s3
+            # ---- 1. effective loads (+ forward sweep of the contact-free solve) ----
+            wtop = min(bhi + 1, nb - 1)
+            while wv_hi < wtop:  # blocks entering the window: w from their (frozen) state
+                wv_hi += 1
+                for i in range(4 * wv_hi + 4, 4 * wv_hi + 8):
+                    w1[i] = a0 * u[i] + a2 * v[i] + a3 * a[i]
+                    w2[i] = a1 * u[i] + a4 * v[i] + a5 * a[i]
             for j in range(nw):
                 if cidx[j] < 0 and onr[j]:
                     for p in range(4):
-                        q = rail_pos[2 * ew[j] + p]
-                        bs[q] -= pres[j] * Nw[j, p]
-                        un[q] -= pres[j] * Nw[j, p]
+                        fx[rail_pos[2 * ew[j] + p]] -= pres[j] * Nw[j, p]
+            fused_rhs_forward(FD, TM, TC, segs, w1, w2, fx, bs, un, blo, bhi)
+            for j in range(nw):
+                if cidx[j] < 0 and onr[j]:
+                    for p in range(4):
+                        fx[rail_pos[2 * ew[j] + p]] = 0.0
             for k in range(nveh):
                 for i in range(nd):
                     s = gv[k, i]
@@ -633,7 +959,7 @@ def passage_kernel(
                         s += Avinv[k, i, m] * bv[m]
                     v0[k, i] = s
             # ---- 2. contact-free structure response ----
-            fast_solve(FD, un, blo, bhi)
+            solve_backward(FD, un, blo, bhi)
             # ---- 3. contact problem ----
             for c in range(nc):
                 j = wheel_of_c[c]
@@ -679,12 +1005,8 @@ def passage_kernel(
                     b0 = 2 * ew[j]
                     for p in range(4):
                         bs[rail_pos[b0 + p]] -= f * Nw[j, p]
-            fast_solve(FD, bs, blo, bhi)
-            for i in range(4 * blo + 4, 4 * bhi + 8):
-                an = a0 * (bs[i] - u[i]) - a2 * v[i] - a3 * a[i]
-                v[i] = v[i] + a6 * a[i] + a7 * an
-                a[i] = an
-                u[i] = bs[i]
+            solve_forward(FD, bs, blo, bhi)
+            backward_update(FD, bs, u, v, a, w1, w2, coef, blo, bhi)
             for c in range(nc):
                 k = c_veh[c]
                 for i in range(nd):
@@ -771,6 +1093,7 @@ class StaticModel:
     TM: np.ndarray  # (n_types, 12, 4) unique transposed block rows of M
     TC: np.ndarray  # (n_types, 12, 4) of C
     btype: np.ndarray  # (n_blocks,) block-row type
+    segs: np.ndarray  # (n_runs, 3) runs (first block, end block, type) of equal block-row type
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -849,10 +1172,15 @@ def static_model(model: ModelConfig) -> StaticModel:
         c_dof = (tr.wheel_dof % nd).astype(np.int64) if nd else np.zeros(0, dtype=np.int64)
         body_local = int(tr.body_dof[0] % nd) if nd and tr.body_dof[0] >= 0 else -1
         TM, TC, btype = block_types(row_blocks(MD, ML), row_blocks(CD, CL))
+        cut = np.flatnonzero(np.diff(btype)) + 1
+        seg_start = np.concatenate([[0], cut])
+        seg_end = np.concatenate([cut, [len(btype)]])
+        segs = np.stack([seg_start, seg_end, btype[seg_start]], axis=1).astype(np.int64)
         return StaticModel(
             TM=TM,
             TC=TC,
             btype=btype,
+            segs=segs,
             model=model,
             structure=st,
             train=tr,
@@ -1099,7 +1427,7 @@ def run_passage(
         asm.FD,
         sm.TM,
         sm.TC,
-        sm.btype,
+        sm.segs,
         sm.rail_pos + BS,
         st.x_nodes,
         sm.layout.node_block,
