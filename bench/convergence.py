@@ -108,12 +108,24 @@ def env_study(args, model) -> dict:
                 cut = (cuts[dt], full[1])
                 aa = summ(cut, dt)
                 trunc = summ(cut, dt_ref)
-                rows.append({"dt": dt, "lambda_c_m": cuts[dt], "anti_aliased": aa, "truncated_at_dt_ref": trunc,
-                             "rel_err_anti_aliased": {k: (aa[k] - ref[k]) / ref[k] for k in ENV_KEYS},
-                             "rel_err_truncation_only": {k: (trunc[k] - ref[k]) / ref[k] for k in ENV_KEYS}})
-                print(f"env seed {seed} {v:g} km/h dt {dt:g} lc {cuts[dt]:.3f}: "
-                      f"{rows[-1]['rel_err_anti_aliased']}", file=sys.stderr)
-            out["cases"].append({"seed": seed, "speed_kmh": v, "dt_ref_s": dt_ref, "reference": ref, "rows": rows})
+                rows.append(
+                    {
+                        "dt": dt,
+                        "lambda_c_m": cuts[dt],
+                        "anti_aliased": aa,
+                        "truncated_at_dt_ref": trunc,
+                        "rel_err_anti_aliased": {k: (aa[k] - ref[k]) / ref[k] for k in ENV_KEYS},
+                        "rel_err_truncation_only": {k: (trunc[k] - ref[k]) / ref[k] for k in ENV_KEYS},
+                    }
+                )
+                print(
+                    f"env seed {seed} {v:g} km/h dt {dt:g} lc {cuts[dt]:.3f}: "
+                    f"{rows[-1]['rel_err_anti_aliased']}",
+                    file=sys.stderr,
+                )
+            out["cases"].append(
+                {"seed": seed, "speed_kmh": v, "dt_ref_s": dt_ref, "reference": ref, "rows": rows}
+            )
     return out
 
 
@@ -128,8 +140,13 @@ def plot(report: dict, path: str) -> None:
     for ax, key in zip(axes, KEYS, strict=True):
         for c in report["cases"]:
             rows = [r for r in c["dt_study"] if "rel_err" in r][:-1]
-            ax.loglog([r["dt"] for r in rows], [max(r["rel_err"][key], 1e-6) for r in rows], "o-", ms=3,
-                      label=f"{c['band_m'][0]:g}–{c['band_m'][1]:g} m, {c['speed_kmh']:g} km/h")
+            ax.loglog(
+                [r["dt"] for r in rows],
+                [max(r["rel_err"][key], 1e-6) for r in rows],
+                "o-",
+                ms=3,
+                label=f"{c['band_m'][0]:g}–{c['band_m'][1]:g} m, {c['speed_kmh']:g} km/h",
+            )
         ax.axhline(0.05, color="k", lw=0.6, ls="--")
         ax.set_title(key.replace("_max", "").replace("_", " "), fontsize=9)
         ax.set_xlabel("dt [s]")
@@ -143,25 +160,50 @@ def plot(report: dict, path: str) -> None:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--speeds", type=float, nargs="+", default=[300.0], help="km/h (default 300)")
-    ap.add_argument("--bands", type=float, nargs="+", default=[0.1, 30.0, 1.0, 30.0],
-                    help="pairs LMIN LMAX [m] (default 0.1 30 1 30)")
-    ap.add_argument("--dts", type=float, nargs="+", default=list(DEFAULT_DTS), help="time steps [s]; last = reference")
-    ap.add_argument("--elements", type=float, nargs="+", default=list(DEFAULT_H), help="element lengths [m]; last = reference")
+    ap.add_argument(
+        "--bands",
+        type=float,
+        nargs="+",
+        default=[0.1, 30.0, 1.0, 30.0],
+        help="pairs LMIN LMAX [m] (default 0.1 30 1 30)",
+    )
+    ap.add_argument(
+        "--dts", type=float, nargs="+", default=list(DEFAULT_DTS), help="time steps [s]; last = reference"
+    )
+    ap.add_argument(
+        "--elements",
+        type=float,
+        nargs="+",
+        default=list(DEFAULT_H),
+        help="element lengths [m]; last = reference",
+    )
     ap.add_argument("--element-dt", type=float, default=1e-4, help="dt of the element-length study [s]")
     ap.add_argument("--model", default="paper")
     ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--tol", type=float, default=0.05, help="relative tolerance for the supported dt (default 5 %%)")
-    ap.add_argument("--quick", action="store_true", help="1 band (1-30 m), dts 1e-3 5e-4 2.5e-4 1e-4, no mesh study")
+    ap.add_argument(
+        "--tol", type=float, default=0.05, help="relative tolerance for the supported dt (default 5 %%)"
+    )
+    ap.add_argument(
+        "--quick", action="store_true", help="1 band (1-30 m), dts 1e-3 5e-4 2.5e-4 1e-4, no mesh study"
+    )
     ap.add_argument("--no-elements", action="store_true", help="skip the element-length study")
     ap.add_argument("--window-margin", type=float, default=None, help="override solver.window_margin [m]")
-    ap.add_argument("--env", action="store_true", help="the RL env study (anti-aliased input at fixed dt) instead")
+    ap.add_argument(
+        "--env", action="store_true", help="the RL env study (anti-aliased input at fixed dt) instead"
+    )
     ap.add_argument("--env-dts", type=float, nargs="+", default=[1e-3, 5e-4, 2.5e-4])
     ap.add_argument("--env-band", type=float, nargs=2, default=[0.1, 150.0])
     ap.add_argument("--env-seeds", type=int, nargs="+", default=[1])
     ap.add_argument("--spectrum", default="german-low")
-    ap.add_argument("--env-steps-per-wavelength", type=float, default=None,
-                    help="n of the anti-aliasing cut λc = v·n·dt (default: the model's solver.steps_per_wavelength)")
-    ap.add_argument("--plot-from", default=None, help="only plot an earlier dt study's JSON (with --plot-out)")
+    ap.add_argument(
+        "--env-steps-per-wavelength",
+        type=float,
+        default=None,
+        help="n of the anti-aliasing cut λc = v·n·dt (default: the model's solver.steps_per_wavelength)",
+    )
+    ap.add_argument(
+        "--plot-from", default=None, help="only plot an earlier dt study's JSON (with --plot-out)"
+    )
     ap.add_argument("--plot-out", default="convergence.png")
     args = ap.parse_args(argv)
     if args.plot_from:
@@ -195,29 +237,46 @@ def main(argv=None) -> int:
             for dt, val in zip(dts, vals, strict=True):
                 print(f"band {band} {v:g} km/h dt {dt:g}: {val}", file=sys.stderr)
             rows, slopes = _study(vals, "dt", dts)
-            ok = [r["dt"] for r in rows[:-1] if "rel_err" in r and max(r["rel_err"][k] for k in KEYS) <= args.tol]
+            ok = [
+                r["dt"]
+                for r in rows[:-1]
+                if "rel_err" in r and max(r["rel_err"][k] for k in KEYS) <= args.tol
+            ]
             # the largest dt from which every finer dt also meets the tolerance
             supported = None
             for r in rows[:-1]:
                 if all(rr["dt"] in ok for rr in rows[:-1] if rr["dt"] <= r["dt"]):
                     supported = r["dt"]
                     break
-            case = {"band_m": list(band), "speed_kmh": v, "wheel_travel_per_step_m": [v / 3.6 * dt for dt in dts],
-                    "steps_per_shortest_wavelength": [band[0] / (v / 3.6 * dt) for dt in dts],
-                    "dt_study": rows, "dt_slopes": slopes, "largest_dt_within_tol_s": supported}
+            case = {
+                "band_m": list(band),
+                "speed_kmh": v,
+                "wheel_travel_per_step_m": [v / 3.6 * dt for dt in dts],
+                "steps_per_shortest_wavelength": [band[0] / (v / 3.6 * dt) for dt in dts],
+                "dt_study": rows,
+                "dt_slopes": slopes,
+                "largest_dt_within_tol_s": supported,
+            }
             if supported is not None:
                 case["steps_per_shortest_wavelength_at_supported_dt"] = band[0] / (v / 3.6 * supported)
             if not args.no_elements:
                 hvals = []
                 for h in hs:
-                    mh = dataclasses.replace(model, solver=dataclasses.replace(model.solver, element_length=h))
+                    mh = dataclasses.replace(
+                        model, solver=dataclasses.replace(model.solver, element_length=h)
+                    )
                     val = _run(v, prof, mh, args.element_dt)
                     print(f"band {band} {v:g} km/h h {h:g}: {val}", file=sys.stderr)
                     hvals.append(val)
                 hrows, hslopes = _study(hvals, "element_length_m", hs)
                 case.update(element_dt_s=args.element_dt, element_study=hrows, element_slopes=hslopes)
             report["cases"].append(case)
-    json.dump(report, sys.stdout, indent=1, default=lambda o: None if isinstance(o, float) and not math.isfinite(o) else o)
+    json.dump(
+        report,
+        sys.stdout,
+        indent=1,
+        default=lambda o: None if isinstance(o, float) and not math.isfinite(o) else o,
+    )
     print()
     return 0
 

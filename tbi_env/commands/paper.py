@@ -21,9 +21,15 @@ def _dt(text: str) -> float | str:
 
 
 def _common(p: argparse.ArgumentParser, default_out: str) -> None:
-    p.add_argument("--out", type=Path, default=Path(default_out), help=f"output folder (default {default_out})")
-    p.add_argument("--seed", type=int, default=1, help="irregularity seed; all intervals share its phases (default 1)")
-    p.add_argument("--dt", type=_dt, default=0.001, help="time step [s] or 'auto' (default 0.001, as the paper)")
+    p.add_argument(
+        "--out", type=Path, default=Path(default_out), help=f"output folder (default {default_out})"
+    )
+    p.add_argument(
+        "--seed", type=int, default=1, help="irregularity seed; all intervals share its phases (default 1)"
+    )
+    p.add_argument(
+        "--dt", type=_dt, default=0.001, help="time step [s] or 'auto' (default 0.001, as the paper)"
+    )
     p.add_argument("--model", default=None, help="model name or TOML file (default: the paper model)")
     p.add_argument("--spectrum", default="german-low", help="irregularity spectrum (default german-low)")
     p.add_argument("--quick", action="store_true", help="reduced run (fewer speeds) for a fast look")
@@ -63,7 +69,9 @@ def _table1(args) -> int:
     from tbi_env.paper._common import TABLE1_SPEEDS_KMH, parse_speeds
 
     speeds = parse_speeds(args.speeds, TABLE1_SPEEDS_KMH)
-    paths = table1.run(args.out, _opts(args, contact_loss=not args.no_contact_loss), speeds=speeds, n_seeds=args.n_seeds)
+    paths = table1.run(
+        args.out, _opts(args, contact_loss=not args.no_contact_loss), speeds=speeds, n_seeds=args.n_seeds
+    )
     print(paths["markdown"].read_text())
     _report(paths)
     return 0
@@ -130,8 +138,12 @@ def add_parser(subparsers) -> None:
 
     t = sub.add_parser("table1", help="Table 1: 250/300 km/h, WIs 0.1–150 … 90–150 m and Smooth")
     _common(t, "paper-out/table1")
-    t.add_argument("--speeds", default=None, help="speeds [km/h], '250,300' or 'start:stop:step' (default 250,300)")
-    t.add_argument("--n-seeds", type=int, default=1, help="seeds averaged (mean and range; default 1 as the paper)")
+    t.add_argument(
+        "--speeds", default=None, help="speeds [km/h], '250,300' or 'start:stop:step' (default 250,300)"
+    )
+    t.add_argument(
+        "--n-seeds", type=int, default=1, help="seeds averaged (mean and range; default 1 as the paper)"
+    )
     t.add_argument("--no-contact-loss", action="store_true", help="linear contact spring (tension allowed)")
     t.set_defaults(func=_table1)
 
@@ -141,11 +153,19 @@ def add_parser(subparsers) -> None:
     s.add_argument("--no-contact-loss", action="store_true", help="linear contact spring (tension allowed)")
     s.set_defaults(func=_sweep)
 
-    r = sub.add_parser("resonance", help="Figs. 7–8: mid-span and rail-minus-bridge displacement near resonance")
+    r = sub.add_parser(
+        "resonance", help="Figs. 7–8: mid-span and rail-minus-bridge displacement near resonance"
+    )
     _common(r, "paper-out/resonance")
     r.add_argument("--speed", type=float, default=390.0, help="train speed [km/h] (default 390)")
-    r.add_argument("--band", type=float, nargs=2, default=None, metavar=("LMIN", "LMAX"),
-                   help="WI [m] (default: smooth rail, the periodic axle-load excitation of Figs. 7-8)")
+    r.add_argument(
+        "--band",
+        type=float,
+        nargs=2,
+        default=None,
+        metavar=("LMIN", "LMAX"),
+        help="WI [m] (default: smooth rail, the periodic axle-load excitation of Figs. 7-8)",
+    )
     r.add_argument("--scan", action="store_true", help="also scan the smooth-rail response over speed")
     r.add_argument("--scan-speeds", default=None, help="speeds of the scan [km/h] (default 300:460:10)")
     r.set_defaults(func=_resonance)
@@ -153,11 +173,16 @@ def add_parser(subparsers) -> None:
     j = sub.add_parser("jump", help="Fig. 13: contact force at 325 km/h with and without loss of contact")
     _common(j, "paper-out/jump")
     j.add_argument("--speed", type=float, default=325.0, help="train speed [km/h] (default 325)")
-    j.add_argument("--band", type=float, nargs=2, default=(0.1, 30.0), metavar=("LMIN", "LMAX"), help="WI [m]")
+    j.add_argument(
+        "--band", type=float, nargs=2, default=(0.1, 30.0), metavar=("LMIN", "LMAX"), help="WI [m]"
+    )
     j.set_defaults(func=_jump)
 
-    for n, what in ((1, "irregularity with WI 0.1–150 m and the sum of sub-intervals"),
-                    (2, "irregularity with WI 0.1–30 m"), (3, "PSD of generated samples vs theory")):
+    for n, what in (
+        (1, "irregularity with WI 0.1–150 m and the sum of sub-intervals"),
+        (2, "irregularity with WI 0.1–30 m"),
+        (3, "PSD of generated samples vs theory"),
+    ):
         f = sub.add_parser(f"fig{n}", help=f"Fig. {n}: {what}")
         f.add_argument("--out", type=Path, default=Path("paper-out/irregularity"), help="output folder")
         f.add_argument("--seed", type=int, default=1, help="irregularity seed (default 1)")

@@ -20,7 +20,15 @@ Band = tuple[float, float] | None
 
 TABLE1_BANDS: tuple[Band, ...] = ((0.1, 150.0), (0.1, 30.0), (30.0, 60.0), (60.0, 90.0), (90.0, 150.0), None)
 TABLE1_SPEEDS_KMH: tuple[float, ...] = (250.0, 300.0)
-SWEEP_BANDS: tuple[Band, ...] = ((0.1, 30.0), (0.1, 1.0), (1.0, 5.0), (5.0, 12.0), (12.0, 20.0), (20.0, 30.0), None)
+SWEEP_BANDS: tuple[Band, ...] = (
+    (0.1, 30.0),
+    (0.1, 1.0),
+    (1.0, 5.0),
+    (5.0, 12.0),
+    (12.0, 20.0),
+    (20.0, 30.0),
+    None,
+)
 SWEEP_SPEEDS_KMH: tuple[float, ...] = tuple(float(v) for v in range(200, 401, 10))
 
 # Paper Table 1 (maximum responses): {band: {speed_kmh: (bridge_disp_mm, bridge_acc, carbody_acc, contact_N)}}
@@ -67,7 +75,9 @@ def parse_speeds(text: str | Sequence[float] | None, default: Sequence[float]) -
     elif ":" in text:
         parts = [float(p) for p in text.split(":")]
         if len(parts) != 3 or parts[2] <= 0 or parts[1] < parts[0]:
-            raise ValueError(f"speeds: expected 'start:stop:step' with step > 0 and stop >= start, got {text!r}")
+            raise ValueError(
+                f"speeds: expected 'start:stop:step' with step > 0 and stop >= start, got {text!r}"
+            )
         n = int(math.floor((parts[1] - parts[0]) / parts[2] + 1e-9)) + 1
         vals = tuple(parts[0] + i * parts[2] for i in range(n))
     else:
@@ -134,8 +144,9 @@ def shared_profiles(bands: Sequence[Band], opts: RunOptions, speeds: Sequence[fl
     v_max = max(speeds) / 3.6
     x_hi = -ln.start_distance + travel + v_max * (ln.extra_time + 0.01) + 1.0
     x0 = math.floor(x_lo / dx) * dx
-    sample = sample_spectrum(opts.spectrum, length=x_hi - x0, dx=dx, band=(lo, hi),
-                             rng=np.random.default_rng(opts.seed), x0=x0)
+    sample = sample_spectrum(
+        opts.spectrum, length=x_hi - x0, dx=dx, band=(lo, hi), rng=np.random.default_rng(opts.seed), x0=x0
+    )
     for b in rough:
         out[b] = sample.restricted(b).profile()
     return out
@@ -183,15 +194,6 @@ def markdown_table(headers: Sequence[str], rows: Sequence[Sequence[Any]], align:
     return "\n".join(lines) + "\n"
 
 
-def fmt(value: float, digits: int = 3) -> str:
-    """Compact number for a table: 3 significant digits for small values, integers for large."""
-    if value is None or (isinstance(value, float) and not math.isfinite(value)):
-        return "—"
-    if abs(value) >= 1000:
-        return f"{value:,.0f}"
-    return f"{value:.{digits}g}" if abs(value) < 1 else f"{value:.{digits}g}"
-
-
 def new_figure(nrows: int = 1, ncols: int = 1, *, width: float = 7.0, height: float = 4.0):
     """A matplotlib figure on the Agg backend (no display needed)."""
     import matplotlib
@@ -236,8 +238,3 @@ def band_colors(bands: Sequence[Band]) -> dict[Band, Any]:
             colors[b] = cmap(i % 10)
             i += 1
     return colors
-
-
-def finite_max(values: Iterable[float]) -> float:
-    arr = np.asarray(list(values), dtype=float)
-    return float(np.nanmax(arr)) if arr.size else float("nan")

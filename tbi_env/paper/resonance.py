@@ -9,7 +9,17 @@ from pathlib import Path
 
 import numpy as np
 
-from tbi_env.paper._common import Band, RunOptions, band_label, markdown_table, new_figure, save_figure, shared_profiles, simulate_case, write_text
+from tbi_env.paper._common import (
+    Band,
+    RunOptions,
+    band_label,
+    markdown_table,
+    new_figure,
+    save_figure,
+    shared_profiles,
+    simulate_case,
+    write_text,
+)
 from tbi_env.paper._histories import history
 
 
@@ -47,18 +57,34 @@ def run(out_dir: Path, opts: RunOptions, *, speed_kmh: float = 390.0, band: Band
     p8 = save_figure(fig, out_dir / "fig08_rail_minus_bridge.png")
 
     rows = [
-        [k + 1, f"{np.abs(disp[:, k]).max() * 1e3:.3f}", f"{-disp[:, k].min() * 1e3:.3f}", f"{np.abs(rel[:, k]).max() * 1e3:.4f}"]
+        [
+            k + 1,
+            f"{np.abs(disp[:, k]).max() * 1e3:.3f}",
+            f"{-disp[:, k].min() * 1e3:.3f}",
+            f"{np.abs(rel[:, k]).max() * 1e3:.4f}",
+        ]
         for k in range(n_spans)
     ]
     md = f"## Figs. 7–8 — near resonance, {title}\n\n" + markdown_table(
-        ["span", "max abs. displacement [mm]", "max downward displacement [mm]", "max abs. rail − bridge [mm]"], rows
+        [
+            "span",
+            "max abs. displacement [mm]",
+            "max downward displacement [mm]",
+            "max abs. rail − bridge [mm]",
+        ],
+        rows,
     )
     s = res.summary()
-    md += f"\nSummary: bridge displacement max {s['bridge_displacement_max'] * 1e3:.3f} mm, bridge acceleration max {s['bridge_acceleration_max']:.3f} m/s².\n"
+    md += (
+        f"\nSummary: bridge displacement max {s['bridge_displacement_max'] * 1e3:.3f} mm, "
+        f"bridge acceleration max {s['bridge_acceleration_max']:.3f} m/s².\n"
+    )
     return {"markdown": write_text(out_dir / "resonance.md", md), "fig7": p7, "fig8": p8}
 
 
-def scan(out_dir: Path, opts: RunOptions, *, speeds=tuple(float(v) for v in range(300, 461, 10))) -> dict[str, Path]:
+def scan(
+    out_dir: Path, opts: RunOptions, *, speeds=tuple(float(v) for v in range(300, 461, 10))
+) -> dict[str, Path]:
     """Smooth-rail maximum bridge displacement and acceleration over speed (where is the resonance?);
     writes ``resonance_scan.png`` and ``resonance_scan.md``."""
     from tbi_env.paper._common import run_grid
@@ -79,6 +105,11 @@ def scan(out_dir: Path, opts: RunOptions, *, speeds=tuple(float(v) for v in rang
     ax.set_title("Smooth rail: bridge response over speed (resonance)", fontsize=9)
     p = save_figure(fig, out_dir / "resonance_scan.png")
     rows = [[f"{v:g}", f"{d * 1e3:.3f}", f"{a:.3f}"] for v, d, a in zip(speeds, disp, acc, strict=True)]
-    md = "## Resonance scan (smooth rail)\n\n" + markdown_table(["km/h", "max disp [mm]", "max acc [m/s²]"], rows)
-    md += f"\nLargest displacement at {speeds[int(np.argmax(disp))]:g} km/h, largest acceleration at {speeds[int(np.argmax(acc))]:g} km/h.\n"
+    md = "## Resonance scan (smooth rail)\n\n" + markdown_table(
+        ["km/h", "max disp [mm]", "max acc [m/s²]"], rows
+    )
+    md += (
+        f"\nLargest displacement at {speeds[int(np.argmax(disp))]:g} km/h, "
+        f"largest acceleration at {speeds[int(np.argmax(acc))]:g} km/h.\n"
+    )
     return {"markdown": write_text(out_dir / "resonance_scan.md", md), "figure": p}

@@ -35,11 +35,15 @@ def to_markdown(results: dict, speeds: Sequence[float], bands: Sequence[Band]) -
                 val = results[(v, b)][key] * factor
                 row.append(f"{val:.1f}" if key == "contact_force_max" else f"{val:.3g}")
             rows.append(row)
-        parts.append(f"### Fig. {num}: {label}\n\n" + markdown_table(["km/h", *[band_label(b) for b in bands]], rows))
+        parts.append(
+            f"### Fig. {num}: {label}\n\n" + markdown_table(["km/h", *[band_label(b) for b in bands]], rows)
+        )
     return "\n".join(parts)
 
 
-def plot(results: dict, speeds: Sequence[float], bands: Sequence[Band], out_dir: Path, *, log_rail: bool = True) -> list[Path]:
+def plot(
+    results: dict, speeds: Sequence[float], bands: Sequence[Band], out_dir: Path, *, log_rail: bool = True
+) -> list[Path]:
     """One PNG per figure (``fig09_bridge_acceleration.png`` …) plus the 2 × 2 overview ``sweep.png``."""
     colors = band_colors(bands)
     paths = []
@@ -80,4 +84,7 @@ def run(
         f"\nModel: {opts.model or 'paper'}; dt = {opts.dt if opts.dt is not None else 'default'}; "
         f"spectrum {opts.spectrum}; seed {opts.seed}; contact loss {'on' if opts.contact_loss else 'off'}.\n"
     )
-    return {"markdown": write_text(out_dir / "sweep.md", md), "figures": plot(results, speeds, bands, out_dir)}
+    return {
+        "markdown": write_text(out_dir / "sweep.md", md),
+        "figures": plot(results, speeds, bands, out_dir),
+    }

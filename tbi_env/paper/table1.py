@@ -39,7 +39,7 @@ def compute(
     bands: Sequence[Band] = TABLE1_BANDS,
     n_seeds: int = 1,
 ) -> dict[tuple[float, Band], list[dict]]:
-    """Summaries ``{(speed_kmh, band): [summary per seed]}`` (seeds ``opts.seed … opts.seed + n_seeds − 1``)."""
+    """Summaries ``{(speed_kmh, band): [summary per seed]}`` for seeds opts.seed … opts.seed + n_seeds − 1."""
     if n_seeds < 1:
         raise ValueError(f"n_seeds must be >= 1, got {n_seeds}")
     seeds = range(opts.seed, opts.seed + n_seeds)
@@ -47,7 +47,9 @@ def compute(
     cases = [(s, v, b) for s in seeds for b in bands for v in speeds]
     out: dict[tuple[float, Band], list[dict]] = {}
     for s, v, b in progress(cases, total=len(cases), desc="table1", enabled=opts.show_progress):
-        out.setdefault((v, b), []).append(simulate_case(v, b, replace(opts, seed=s), profiles[s][b]).summary())
+        out.setdefault((v, b), []).append(
+            simulate_case(v, b, replace(opts, seed=s), profiles[s][b]).summary()
+        )
     return out
 
 
@@ -64,7 +66,9 @@ def _num(x: float, key: str) -> str:
     return f"{x:.3f}"
 
 
-def to_markdown(results: dict[tuple[float, Band], list[dict]], speeds: Sequence[float], bands: Sequence[Band]) -> str:
+def to_markdown(
+    results: dict[tuple[float, Band], list[dict]], speeds: Sequence[float], bands: Sequence[Band]
+) -> str:
     """Markdown: one table per quantity, rows = WI, columns = ours / paper per speed."""
     n_seeds = len(next(iter(results.values())))
     parts = []
@@ -95,9 +99,13 @@ def to_markdown(results: dict[tuple[float, Band], list[dict]], speeds: Sequence[
     return head + "\n".join(parts)
 
 
-def plot(results: dict[tuple[float, Band], list[dict]], speeds: Sequence[float], bands: Sequence[Band], path: Path) -> Path:
+def plot(
+    results: dict[tuple[float, Band], list[dict]], speeds: Sequence[float], bands: Sequence[Band], path: Path
+) -> Path:
     """Grouped bars: ours (filled) and paper (hatched outline) per WI, one panel per quantity and speed."""
-    fig, axes = new_figure(len(TABLE1_COLUMNS), len(speeds), width=4.2 * len(speeds), height=2.3 * len(TABLE1_COLUMNS))
+    fig, axes = new_figure(
+        len(TABLE1_COLUMNS), len(speeds), width=4.2 * len(speeds), height=2.3 * len(TABLE1_COLUMNS)
+    )
     x = np.arange(len(bands))
     for j, v in enumerate(speeds):
         for i, (key, factor, label) in enumerate(TABLE1_COLUMNS):
@@ -106,7 +114,10 @@ def plot(results: dict[tuple[float, Band], list[dict]], speeds: Sequence[float],
             mean = np.array([o[0] for o in ours])
             err = np.clip(np.array([[o[0] - o[1] for o in ours], [o[2] - o[0] for o in ours]]), 0.0, None)
             paper = np.array(
-                [PAPER_TABLE1[b][v][i] if b in PAPER_TABLE1 and v in PAPER_TABLE1[b] else np.nan for b in bands]
+                [
+                    PAPER_TABLE1[b][v][i] if b in PAPER_TABLE1 and v in PAPER_TABLE1[b] else np.nan
+                    for b in bands
+                ]
             )
             ax.bar(x - 0.2, mean, 0.4, yerr=err if err.any() else None, color="C0", label="tbi-env")
             ax.bar(x + 0.2, paper, 0.4, color="none", edgecolor="C3", hatch="//", label="paper")
@@ -136,7 +147,8 @@ def run(
     md = to_markdown(results, speeds, bands)
     md += (
         f"\nModel: {opts.model or 'paper'}; dt = {opts.dt if opts.dt is not None else 'default'}; "
-        f"spectrum {opts.spectrum}; first seed {opts.seed}; contact loss {'on' if opts.contact_loss else 'off'}.\n"
+        f"spectrum {opts.spectrum}; first seed {opts.seed}; "
+        f"contact loss {'on' if opts.contact_loss else 'off'}.\n"
     )
     return {
         "markdown": write_text(out_dir / "table1.md", md),

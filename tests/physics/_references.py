@@ -190,9 +190,9 @@ def sprung_mass_modal(
     if with_wheel:
         contact = g_total + k_hertz * (wc - s[2 * n_modes + 2])
     else:
-        wcd = np.array([shape(xx) @ s[n_modes : 2 * n_modes, i] for i, xx in enumerate(x)]) + speed * np.array(
-            [dshape(xx) @ q[:, i] for i, xx in enumerate(x)]
-        )
+        wcd = np.array(
+            [shape(xx) @ s[n_modes : 2 * n_modes, i] for i, xx in enumerate(x)]
+        ) + speed * np.array([dshape(xx) @ q[:, i] for i, xx in enumerate(x)])
         contact = g_total + k_v * (wc - s[2 * n_modes]) + c_v * (wcd - s[2 * n_modes + 1])
     return {"t": sol.t, "w_mid": w_mid, "a_mid": a_mid, "y_v": s[2 * n_modes], "a_v": a_v, "contact": contact}
 

@@ -29,8 +29,9 @@ def test_static_wheelset_load__statics(name):
     expected = _static_wheelset_load(v)
     if name == "sks":
         assert expected == pytest.approx(134_764.875, rel=1e-12)  # physics.md §6.2 item 6
-    model = dataclasses.replace(tbi_env.load_model("small"), train=dataclasses.replace(
-        tbi_env.load_model("small").train, vehicle=v))
+    model = dataclasses.replace(
+        tbi_env.load_model("small"), train=dataclasses.replace(tbi_env.load_model("small").train, vehicle=v)
+    )
     info = tbi_env.model_info(model)
     assert info["static_wheelset_load_n"] == pytest.approx(expected, rel=1e-12)
     res = tbi_env.simulate(speed_kmh=200.0, band=None, model=model, dt=1e-3)
@@ -90,7 +91,10 @@ def jump_pair():
     # dt = 0.25 ms under-resolves the 0.1 m waves (aliased): irrelevant for the contact law checked here
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        return (tbi_env.simulate(contact_loss=True, **JUMP_CASE), tbi_env.simulate(contact_loss=False, **JUMP_CASE))
+        return (
+            tbi_env.simulate(contact_loss=True, **JUMP_CASE),
+            tbi_env.simulate(contact_loss=False, **JUMP_CASE),
+        )
 
 
 def test_contact_loss__force_never_tensile_and_linear_case_has_tension(jump_pair):

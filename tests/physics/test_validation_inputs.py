@@ -81,7 +81,9 @@ def test_absurd_irregularity__divergence_reported_not_nan():
     x = np.arange(-100.0, 200.0, 0.05)
     r = 50.0 * np.exp(-(((x - 10.0) / 2.0) ** 2))
     with pytest.raises(DivergenceError) as info:
-        tbi_env.simulate(speed_kmh=300.0, irregularity=Profile(x=x, r=r), model="small", contact_loss=False, dt=1e-3)
+        tbi_env.simulate(
+            speed_kmh=300.0, irregularity=Profile(x=x, r=r), model="small", contact_loss=False, dt=1e-3
+        )
     assert info.value.time > 0.0
 
 

@@ -30,13 +30,21 @@ from tbi_env.physics.config import (
 
 RAIL_MASS = 1e-3  # [kg/m] of the negligible rail
 NEGLIGIBLE_RAIL = RailConfig(bending_stiffness=1.0, mass_per_length=RAIL_MASS, damping_ratio=0.0)
-STIFF_BED = RailBedConfig(bridge_stiffness=1e12, bridge_damping=0.0, embankment_stiffness=9.4e7,
-                          embankment_damping=0.0)
+STIFF_BED = RailBedConfig(
+    bridge_stiffness=1e12, bridge_damping=0.0, embankment_stiffness=9.4e7, embankment_damping=0.0
+)
 
 
 def _one_span_model(span: SpanConfig, vehicle, line: LineConfig) -> ModelConfig:
-    return dataclasses.replace(ModelConfig(), name="validation", train=TrainConfig(vehicle=vehicle, n_vehicles=1),
-                               bridge=BridgeConfig(spans=(span,)), rail=NEGLIGIBLE_RAIL, rail_bed=STIFF_BED, line=line)
+    return dataclasses.replace(
+        ModelConfig(),
+        name="validation",
+        train=TrainConfig(vehicle=vehicle, n_vehicles=1),
+        bridge=BridgeConfig(spans=(span,)),
+        rail=NEGLIGIBLE_RAIL,
+        rail_bed=STIFF_BED,
+        line=line,
+    )
 
 
 # ---- 1. Frýba -------------------------------------------------------------------------------------
@@ -45,8 +53,9 @@ F_EI = F_M * (2 * F_L**2 * F_F1 / np.pi) ** 2  # [N·m²]
 F_P = 1.0e5  # [N]
 
 
-@pytest.mark.parametrize(("alpha", "daf_published"),
-                         [(0.1, 1.097), (0.3, 1.411), (0.5, 1.705), (0.618, 1.732), (0.8, 1.679)])
+@pytest.mark.parametrize(
+    ("alpha", "daf_published"), [(0.1, 1.097), (0.3, 1.411), (0.5, 1.705), (0.618, 1.732), (0.8, 1.679)]
+)
 def test_moving_force__fryba_daf_within_1_percent(alpha, daf_published):
     v = alpha * 2 * F_F1 * F_L  # [m/s]
     span = SpanConfig(length=F_L, mass_per_length=F_M, bending_stiffness=F_EI, damping_ratio=0.0)
@@ -55,8 +64,13 @@ def test_moving_force__fryba_daf_within_1_percent(alpha, daf_published):
     res = tbi_env.simulate(speed_kmh=v * 3.6, model=model, dt=1e-3)
     w = -res.bridge_displacement[:, 0]  # (n_t,) downward [m]
     t_on = res.time - line.start_distance / v  # time since the force entered the span [s]
-    ref = np.where(t_on >= 0.0, fryba_midspan(np.clip(t_on, 0.0, None), force=F_P, speed=v, length=F_L,
-                                              ei=F_EI, mass=F_M + RAIL_MASS), 0.0)
+    ref = np.where(
+        t_on >= 0.0,
+        fryba_midspan(
+            np.clip(t_on, 0.0, None), force=F_P, speed=v, length=F_L, ei=F_EI, mass=F_M + RAIL_MASS
+        ),
+        0.0,
+    )
     static = F_P * F_L**3 / (48 * F_EI)
     daf = w.max() / static
     assert daf == pytest.approx(ref.max() / static, rel=0.01)
@@ -79,8 +93,16 @@ def test_sprung_mass__yang_biggs_time_histories(damping):
     res = tbi_env.simulate(speed_kmh=Y_V * 3.6, model=model, dt=5e-4)
     on = res.time <= Y_L / Y_V
     k_h = model.contact.hertz_stiffness  # a massless wheel: the Hertz spring is in series with k_v
-    ref = sprung_mass_modal(length=Y_L, ei=Y_EI, mass=Y_M + RAIL_MASS, sprung_mass=5750.0,
-                            k_v=1.0 / (1.0 / 1.595e6 + 1.0 / k_h), c_v=damping, speed=Y_V, t=res.time[on])
+    ref = sprung_mass_modal(
+        length=Y_L,
+        ei=Y_EI,
+        mass=Y_M + RAIL_MASS,
+        sprung_mass=5750.0,
+        k_v=1.0 / (1.0 / 1.595e6 + 1.0 / k_h),
+        c_v=damping,
+        speed=Y_V,
+        t=res.time[on],
+    )
     w = res.bridge_displacement[on, 0]
     a_v = res.carbody_acceleration[on, 0]
     f_c = res.contact_force[on, 0]

@@ -22,8 +22,16 @@ def _free(dt: float, zeta: float, t_end: float = 3.0):
     n = int(round(t_end / dt))
     m, k = 1.0, OMEGA**2
     c = 2 * zeta * OMEGA
-    t, u, v, a = integrate_linear(np.array([[m]]), np.array([[c]]), np.array([[k]]), lambda t: np.zeros(1),
-                                  np.array([0.01]), np.array([0.0]), dt, n)
+    t, u, v, a = integrate_linear(
+        np.array([[m]]),
+        np.array([[c]]),
+        np.array([[k]]),
+        lambda t: np.zeros(1),
+        np.array([0.01]),
+        np.array([0.0]),
+        dt,
+        n,
+    )
     return t, u[:, 0], v[:, 0], a[:, 0]
 
 
@@ -65,8 +73,16 @@ def test_newmark_forced_damped__matches_exact_and_second_order():
     errs = []
     for dt in dts:
         n = int(round(4.0 / dt))
-        t, u, _, _ = integrate_linear(np.array([[1.0]]), np.array([[2 * zeta * OMEGA]]), np.array([[OMEGA**2]]),
-                                      lambda tt: np.array([f0 * np.sin(om_f * tt)]), np.zeros(1), np.zeros(1), dt, n)
+        t, u, _, _ = integrate_linear(
+            np.array([[1.0]]),
+            np.array([[2 * zeta * OMEGA]]),
+            np.array([[OMEGA**2]]),
+            lambda tt: np.array([f0 * np.sin(om_f * tt)]),
+            np.zeros(1),
+            np.zeros(1),
+            dt,
+            n,
+        )
         exact = sdof_exact_harmonic(t, omega=OMEGA, zeta=zeta, f0_over_m=f0, omega_f=om_f)
         errs.append(np.abs(u[:, 0] - exact).max() / np.abs(exact).max())
     slope = np.polyfit(np.log(dts), np.log(errs), 1)[0]

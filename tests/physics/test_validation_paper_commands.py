@@ -36,7 +36,22 @@ def test_parse_speeds():
 
 
 def test_tbi_paper_table1__writes_table_beside_paper(tmp_path, capsys):
-    assert main(["paper", "table1", "--model", "small", "--speeds", "250", "--out", str(tmp_path), "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "paper",
+                "table1",
+                "--model",
+                "small",
+                "--speeds",
+                "250",
+                "--out",
+                str(tmp_path),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     md = (tmp_path / "table1.md").read_text()
     assert "260,274" in md and "0.867" in md  # the paper's 0.1-30 m values at 250 km/h
     assert (tmp_path / "table1.png").stat().st_size > 10_000
@@ -46,15 +61,63 @@ def test_tbi_paper_table1__writes_table_beside_paper(tmp_path, capsys):
 
 def test_tbi_paper_sweep_resonance_jump__write_figures(tmp_path):
     out = tmp_path
-    assert main(["paper", "sweep", "--model", "small", "--speeds", "250,300", "--out", str(out / "s"), "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "paper",
+                "sweep",
+                "--model",
+                "small",
+                "--speeds",
+                "250,300",
+                "--out",
+                str(out / "s"),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     for name in ("sweep.md", "sweep.png", "fig09_bridge_acceleration.png", "fig12_contact_force.png"):
         assert (out / "s" / name).exists(), name
-    assert main(["paper", "resonance", "--model", "small", "--speed", "300", "--scan", "--scan-speeds", "250,300",
-                 "--out", str(out / "r"), "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "paper",
+                "resonance",
+                "--model",
+                "small",
+                "--speed",
+                "300",
+                "--scan",
+                "--scan-speeds",
+                "250,300",
+                "--out",
+                str(out / "r"),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     for name in ("fig07_bridge_displacement.png", "fig08_rail_minus_bridge.png", "resonance_scan.png"):
         assert (out / "r" / name).exists(), name
-    assert main(["paper", "jump", "--model", "small", "--spectrum", "german-high", "--dt", "2.5e-4",
-                 "--out", str(out / "j"), "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "paper",
+                "jump",
+                "--model",
+                "small",
+                "--spectrum",
+                "german-high",
+                "--dt",
+                "2.5e-4",
+                "--out",
+                str(out / "j"),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     md = (out / "j" / "jump.md").read_text()
     assert "with loss of contact" in md and (out / "j" / "fig13_contact_force.png").exists()
 

@@ -12,7 +12,14 @@ import pytest
 import scipy.sparse.linalg as sla
 from _references import hetenyi_deflection, ss_beam_frequencies
 
-from tbi_env.physics.config import BridgeConfig, ModelConfig, RailBedConfig, RailConfig, SpanConfig, TrainConfig
+from tbi_env.physics.config import (
+    BridgeConfig,
+    ModelConfig,
+    RailBedConfig,
+    RailConfig,
+    SpanConfig,
+    TrainConfig,
+)
 from tbi_env.physics.structure import assemble
 
 LOAD = 134_764.875  # [N] SKS static wheelset load
@@ -77,8 +84,9 @@ def _span_frequencies(h: float, span: SpanConfig, n: int = 4) -> np.ndarray:
         bridge=BridgeConfig(spans=(span,)),
         train=TrainConfig(n_vehicles=1),
         rail=RailConfig(bending_stiffness=1.0, mass_per_length=1e-3, damping_ratio=0.0),
-        rail_bed=RailBedConfig(bridge_stiffness=1e12, bridge_damping=0.0, embankment_stiffness=9.4e7,
-                               embankment_damping=0.0),
+        rail_bed=RailBedConfig(
+            bridge_stiffness=1e12, bridge_damping=0.0, embankment_stiffness=9.4e7, embankment_damping=0.0
+        ),
         line=dataclasses.replace(m.line, embankment_before=0.0, embankment_after=0.0),
         solver=dataclasses.replace(m.solver, element_length=h),
     )
@@ -87,13 +95,19 @@ def _span_frequencies(h: float, span: SpanConfig, n: int = 4) -> np.ndarray:
     return np.sort(np.sqrt(lam)) / (2 * np.pi)
 
 
-@pytest.mark.parametrize("span", [SpanConfig(), SpanConfig(length=25.0, mass_per_length=2303.0,
-                                                          bending_stiffness=2.87e9 * 2.9, damping_ratio=0.0)],
-                         ids=["paper-40m", "yang-25m"])
+@pytest.mark.parametrize(
+    "span",
+    [
+        SpanConfig(),
+        SpanConfig(length=25.0, mass_per_length=2303.0, bending_stiffness=2.87e9 * 2.9, damping_ratio=0.0),
+    ],
+    ids=["paper-40m", "yang-25m"],
+)
 def test_span_frequencies__closed_form_and_h4_convergence(span):
     ref = ss_beam_frequencies(span.length, span.bending_stiffness, span.mass_per_length + 1e-3, 4)
     assert span.frequency_hz(1) == pytest.approx(
-        ss_beam_frequencies(span.length, span.bending_stiffness, span.mass_per_length, 1)[0], rel=1e-12)
+        ss_beam_frequencies(span.length, span.bending_stiffness, span.mass_per_length, 1)[0], rel=1e-12
+    )
     hs = np.array([span.length / 10, span.length / 20, span.length / 40])
     errs = np.array([np.abs(_span_frequencies(h, span) / ref - 1.0) for h in hs])  # (n_h, 4)
     assert errs[-1].max() < 1e-5  # 40 elements per span
