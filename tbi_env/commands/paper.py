@@ -68,7 +68,7 @@ def _table1(args) -> int:
     from tbi_env.paper import table1
     from tbi_env.paper._common import TABLE1_SPEEDS_KMH, parse_speeds
 
-    speeds = parse_speeds(args.speeds, TABLE1_SPEEDS_KMH)
+    speeds = parse_speeds(args.speeds, (250.0,) if args.quick else TABLE1_SPEEDS_KMH)
     paths = table1.run(
         args.out, _opts(args, contact_loss=not args.no_contact_loss), speeds=speeds, n_seeds=args.n_seeds
     )
