@@ -14,7 +14,7 @@ import numpy as np
 
 from tbi_env.physics.config import ModelConfig
 from tbi_env.physics.errors import UnderResolvedWarning
-from tbi_env.physics.newmark import MAX_STEPS, validate_dt
+from tbi_env.physics.newmark import DT_ABS_MAX, MAX_STEPS, validate_dt
 from tbi_env.physics.results import PassageResult
 
 DEFAULT_DT: float | str = "auto"
@@ -276,8 +276,10 @@ def model_info(model: ModelConfig | str | Path | None = None) -> dict[str, Any]:
         # covers the wheel path at any speed and any valid dt (exact range: irregularity_range())
         "irregularity_x_range_m": [
             float(-m.line.start_distance - m.train_wheel_span) - 1.0,
-            float(-m.line.start_distance + m.train_wheel_span + m.bridge.length + m.line.end_distance)
-            + 1000.0 / 3.6 * (m.line.extra_time + 0.01)
+            # front wheelset at the end: x0_front + travel = span + L + end_distance, plus the extra time
+            # and one step at the largest valid speed and dt
+            float(m.train_wheel_span + m.bridge.length + m.line.end_distance)
+            + 1000.0 / 3.6 * (m.line.extra_time + DT_ABS_MAX)
             + 1.0,
         ],
         "n_rail_nodes": int(len(st.x_nodes)),

@@ -42,9 +42,12 @@ def test_user_irregularity__must_cover_the_wheel_path():
 
 
 def test_user_irregularity__covering_the_published_range_runs():
+    for model in ("small", "paper"):
+        for v, dt in ((200.0, 1e-3), (400.0, 5e-4), (1000.0, 0.01)):
+            lo, hi = api.irregularity_range(model, v, dt)
+            glo, ghi = tbi_env.model_info(model)["irregularity_x_range_m"]
+            assert glo <= lo and hi <= ghi, (model, v, dt)
     lo, hi = api.irregularity_range("small", 300.0, 0.002)
-    glo, ghi = tbi_env.model_info("small")["irregularity_x_range_m"]
-    assert glo <= lo and hi <= ghi
     p = generate(
         "german-low",
         length=hi - lo + 2.0,
