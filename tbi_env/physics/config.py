@@ -30,6 +30,7 @@ from typing import Any
 PRESET_DIR = Path(__file__).resolve().parents[1] / "presets"
 
 GRAVITY = 9.81  # [m/s²] default gravitational acceleration
+_PRESET_CACHE: dict = {}  # name -> ModelConfig (frozen, safe to share)
 
 # --------------------------------------------------------------------------------------------------
 # validation helpers
@@ -500,7 +501,13 @@ class ModelConfig:
 
     @classmethod
     def preset(cls, name: str) -> ModelConfig:
-        """The model preset ``tbi_env/presets/<name>.toml`` (``paper`` is the dataclass defaults)."""
+        """The model preset ``tbi_env/presets/<name>.toml`` (``paper`` is the dataclass defaults); cached."""
+        if name not in _PRESET_CACHE:
+            _PRESET_CACHE[name] = cls._read_preset(name)
+        return _PRESET_CACHE[name]
+
+    @classmethod
+    def _read_preset(cls, name: str) -> ModelConfig:
         if name == "paper":
             p = PRESET_DIR / "paper.toml"
             if not p.exists():
