@@ -7,6 +7,7 @@ system is the bare simply supported beam of the references; its 1 g/m is added t
    within 1 % for α = 0.1 … 0.8, and the whole mid-span history within 1 % of the static deflection.
 2. Yang & Yau / Biggs: a moving sprung mass (L = 25 m, v = 100 km/h); mid-span deflection, sprung-mass
    acceleration and contact force histories against ``solve_ivp`` on 20 modal coordinates.
+3. A train of five forces: the superposed Frýba series, with the resonance build-up at v = f1·d.
 """
 
 import dataclasses
@@ -120,3 +121,30 @@ def test_sprung_mass__yang_biggs_time_histories(damping):
     if damping == 0.0:  # the published benchmark numbers (physics.md §6.2)
         assert -w.min() == pytest.approx(2.407e-3, rel=5e-3)
         assert np.abs(a_v).max() == pytest.approx(0.148, rel=0.015)
+
+
+# ---- 3. a train of moving forces: resonance build-up ------------------------------------------------
+@pytest.mark.parametrize("speed_factor", [1.0, 0.5, 0.8], ids=["resonance", "second-resonance", "off"])
+def test_train_of_forces__superposed_fryba_series_and_resonance_build_up(speed_factor):
+    """Five equal forces 25 m apart over the undamped span: by linearity the mid-span history is the sum of
+    Frýba series shifted by d/v; at v = f1·d every force adds in phase (resonance: DAF ≈ 8.2)."""
+    d, n = 25.0, 5
+    v = speed_factor * F_F1 * d
+    span = SpanConfig(length=F_L, mass_per_length=F_M, bending_stiffness=F_EI, damping_ratio=0.0)
+    line = dataclasses.replace(LineConfig(), extra_time=1.0)
+    model = dataclasses.replace(
+        _one_span_model(span, MovingForceVehicle(force=F_P, length=d), line),
+        train=TrainConfig(vehicle=MovingForceVehicle(force=F_P, length=d), n_vehicles=n),
+    )
+    res = tbi_env.simulate(speed_kmh=v * 3.6, model=model, dt=1e-3)
+    w = -res.bridge_displacement[:, 0]
+    t_front = res.time - line.start_distance / v  # since the front force entered the span [s]
+    ref = np.zeros_like(w)
+    kw = dict(force=F_P, speed=v, length=F_L, ei=F_EI, mass=F_M + RAIL_MASS)
+    for i in range(n):
+        ti = t_front - i * d / v
+        ref += np.where(ti >= 0.0, fryba_midspan(np.clip(ti, 0.0, None), **kw), 0.0)
+    assert np.abs(w - ref).max() < 0.01 * np.abs(ref).max()
+    static = F_P * F_L**3 / (48 * F_EI)
+    if speed_factor == 1.0:
+        assert w.max() / static > 8.0  # resonance: the response builds up force after force
