@@ -45,7 +45,9 @@ ENV_ID = "tbi_env/TrackMaintenance-v0"
 
 def set_single_thread() -> None:
     """One BLAS/OpenMP/numba/torch thread in this process (call in every worker)."""
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
+    # NUMBA_NUM_THREADS is left alone: the solver kernels are serial, and numba refuses a changed value
+    # once its thread pool exists (it re-reads the environment at every compilation).
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")
     try:
         import torch

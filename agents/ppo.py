@@ -33,6 +33,7 @@ __all__ = [
     "make_eval_vec_env",
     "make_vec_env",
     "parse_hyperparams",
+    "set_leave_prior",
 ]
 
 #: info keys recorded at the end of each episode (Monitor ``info_keywords`` and TensorBoard).
@@ -173,7 +174,9 @@ class FixedScenarioCycle(gymnasium.Wrapper):
 
 
 def _single_thread():
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
+    # NUMBA_NUM_THREADS is left alone: the solver kernels are serial, and numba refuses a changed value
+    # once its thread pool exists (it re-reads the environment at every compilation).
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[var] = "1"
     try:
         import torch
@@ -272,6 +275,31 @@ def make_eval_vec_env(
             mpath = str(Path(monitor_dir) / f"eval_{i}")
         fns.append(_EnvFactory(env_kwargs, info_keywords, mpath, scenarios=scen[i * share:(i + 1) * share], split=split))
     return SubprocVecEnv(fns) if subproc and n_envs > 1 else DummyVecEnv(fns)
+
+
+def set_leave_prior(model, p_leave: float) -> None:
+    """Start the policy near do-nothing: initial P(leave) = ``p_leave`` for every band, the rest shared equally.
+
+    Sets the bias of the policy's action layer (``MultiDiscrete``: 3 logits per band, in band order) to
+    ``[log(p_leave / q), 0, 0]`` with ``q = (1 - p_leave) / 2`` (the layer's weights are initialised ~0.01,
+    so the initial logits are the biases). Why: the mobilisation cost is charged once per method used, so
+    with a uniform start (every band treated with probability 2/3) the marginal cost of treating one more
+    band is almost zero and the factorised policy gets little signal; starting near do-nothing makes each
+    treatment's cost and benefit visible, while every band still explores (1 - p_leave of the time).
+    """
+    import torch
+
+    if not 0.0 < float(p_leave) < 1.0:
+        raise ValueError(f"p_leave must be in (0, 1), got {p_leave}")
+    net = model.policy.action_net
+    nvec = np.asarray(model.action_space.nvec)
+    if net.bias.shape[0] != int(nvec.sum()) or np.any(nvec != 3):
+        raise ValueError(f"set_leave_prior needs a MultiDiscrete([3] * n) action space, got nvec {nvec.tolist()}")
+    q = (1.0 - float(p_leave)) / 2.0
+    bias = np.zeros(int(nvec.sum()), dtype=np.float32)
+    bias[0::3] = math.log(float(p_leave) / q)
+    with torch.no_grad():
+        net.bias.copy_(torch.as_tensor(bias))
 
 
 # --------------------------------------------------------------------------------------------------
