@@ -15,8 +15,9 @@ Residual factors (``rho`` below), as functions of the wavelength ``lambda`` [m]:
 
   with the residual at short waves ``r_g = 0.2`` (physics.md §5: "grinding r ~ 0.1-0.3 below 0.3 m"),
   cut-off ``lambda_g = 1.0 m`` (EN 13231-3 grinding acceptance bands reach 300-1000 mm, milling reaches
-  about 1 m; physics.md §5 table) and roll-off order ``n_g = 4`` (assumption: the effect halves at the
-  cut-off and is < 7 % of its full value at 2 m).
+  about 1 m; physics.md §5 table) and a second-order roll-off ``n_g = 2``: the effect halves at the cut-off
+  and fades over 1-3 m (residual 0.75 at 1.5 m, 0.84 at 2 m, 0.92 at 3 m), following §5's "long-wave
+  grinding / milling up to about 1 m (some machines claim up to ~3 m)".
 * **Tamping** (ballast tamping in smoothing mode) is a *band-pass*: full effect on EN 13848 D1
   (3-25 m), a steep loss below 3 m (the machine works sleeper by sleeper and cannot correct waves
   shorter than a few sleeper spacings) and a weak effect beyond 25 m (chord-based reference,
@@ -25,10 +26,11 @@ Residual factors (``rho`` below), as functions of the wavelength ``lambda`` [m]:
   ``rho_t(lambda) = 1 - (1 - r_t) * H(lambda)``,
   ``H = 1 / (1 + (lambda_lo / lambda) ** n_lo) / (1 + (lambda / lambda_hi) ** n_hi)``
 
-  with ``r_t = 0.5`` (physics.md §5: "typical 30-60 % D1 SD reduction", "r ~ 0.4-0.7 on 3-25 m"),
-  ``lambda_lo = 3 m``, ``lambda_hi = 25 m`` (EN 13848-1 D1, physics.md §4.1), ``n_lo = 4`` and
-  ``n_hi = 2`` (assumption chosen to give "weakly beyond": residual 0.86 at 40 m, 0.93 at 60 m,
-  0.97 at 100 m; 0.92 at 2 m, 0.99 at 1 m).
+  with ``r_t = 0.4`` (physics.md §5: "r ~ 0.4-0.7 on 3-25 m", "typical 30-60 % D1 SD reduction"),
+  ``lambda_lo = 3 m``, ``lambda_hi = 25 m`` (EN 13848-1 D1, physics.md §4.1) and second-order roll-offs
+  on both sides, ``n_lo = n_hi = 2`` (the gentlest symmetric choice; it gives the §5 behaviour "weakly
+  beyond" the band on both sides): residual 0.52-0.66 inside 3.5-20 m (a 34-48 % reduction, inside the quoted
+  30-60 %), 0.70 at 3 and 25 m, 0.82 at 2 m, 0.94 at 1 m, 0.83 at 40 m, 0.91 at 60 m, 0.97 at 100 m.
 * **Quality floor.** Maintenance cannot make a band better than as-new track: the factor applied to a
   band is ``phi = min(1, max(rho(lambda), floor_fraction * rms_nominal / rms_now))``, so the treated band's
   RMS is never below ``floor_fraction`` times the nominal spectrum's RMS for that band (default 0.5,
@@ -85,13 +87,13 @@ class MaintenanceModel:
     grind_cutoff_m : float
         ``lambda_g``, wavelength where grinding has half its effect [m]. Default 1.0.
     grind_order : float
-        ``n_g``, roll-off order of grinding above the cut-off [1]. Default 4.
+        ``n_g``, roll-off order of grinding above the cut-off [1]. Default 2.
     tamp_residual : float
-        ``r_t``, residual amplitude factor of tamping inside 3-25 m [1], in (0, 1]. Default 0.5.
+        ``r_t``, residual amplitude factor of tamping at the centre of 3-25 m [1], in (0, 1]. Default 0.4.
     tamp_band_m : tuple of float
         ``(lambda_lo, lambda_hi)``, the band tamping corrects [m]. Default (3, 25) (EN 13848 D1).
     tamp_short_order, tamp_long_order : float
-        ``n_lo``, ``n_hi``, roll-off orders below / above the tamping band [1]. Defaults 4 and 2.
+        ``n_lo``, ``n_hi``, roll-off orders below / above the tamping band [1]. Defaults 2 and 2.
     floor_fraction : float
         Quality floor: a treated band's RMS is not brought below this fraction of the nominal
         spectrum's RMS in that band [1], >= 0. Default 0.5.
@@ -104,10 +106,10 @@ class MaintenanceModel:
 
     grind_residual: float = 0.2
     grind_cutoff_m: float = 1.0
-    grind_order: float = 4.0
-    tamp_residual: float = 0.5
+    grind_order: float = 2.0
+    tamp_residual: float = 0.4
     tamp_band_m: tuple[float, float] = (3.0, 25.0)
-    tamp_short_order: float = 4.0
+    tamp_short_order: float = 2.0
     tamp_long_order: float = 2.0
     floor_fraction: float = 0.5
     mobilisation_cost_eur: Mapping[str, float] = field(default_factory=_default_mobilisation)

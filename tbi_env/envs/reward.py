@@ -1,35 +1,39 @@
-"""Reward of the track-maintenance environment: maintenance cost vs ride comfort vs running safety.
+r"""Reward of the track-maintenance environment: maintenance cost vs ride comfort vs running safety.
 
 .. math::
 
-    r = \\underbrace{-\\frac{C}{C_0}}_{\\texttt{reward\\_cost}}
-        \\underbrace{- w_c \\left(\\frac{a_{max}}{a_{lim}}\\right)^{p}}_{\\texttt{reward\\_comfort}}
-        \\underbrace{- w_s \\left(\\frac{u_{max}}{u_{lim}}\\right)^{p} - P_{jump}\\,[\\text{contact lost}]}
-        _{\\texttt{reward\\_safety}}
+    r = \underbrace{-\frac{C}{C_0}}_{\texttt{reward\_cost}}
+        \underbrace{- w_c \left(\frac{a_{max}}{a_{lim}}\right)^{p}}_{\texttt{reward\_comfort}}
+        \underbrace{- w_s \frac{\max(0,\ u_{max} - u_{lim})}{1 - u_{lim}}
+                    - P_{jump} \min\left(1, \frac{s_{max}}{s_{ref}}\right)}_{\texttt{reward\_safety}}
 
 * ``C`` maintenance cost of the action [EUR] (:mod:`tbi_env.envs.maintenance`), ``C0 = cost_scale_eur``
   (default 10 000 EUR: one reward unit is 10 kEUR, about the cost of one tamping intervention on the
   modelled section).
 * ``a_max`` peak vertical acceleration of the central car body [m/s²] over the passage, ``a_lim`` its
-  limit, default 1.3 m/s² (Chinese HSR comfort limit TB 10621 and EN 1990 A2 "good" level, physics.md §4.3).
-* ``u_max`` peak wheel-unloading ratio ΔP/P [1] over all wheelsets, ``u_lim`` its limit, default 0.8 (the
-  transient limit of Chinese HSR test practice; 0.6 is the quasi-static one, physics.md §4.3: the peaks of
-  an unfiltered dynamic simulation are transient values). A lost contact gives ``u = 1`` and the extra
-  penalty ``P_jump`` (``contact_loss_penalty``, default 10: a wheel jump is a safety event).
-* ``p`` exponent (default 2): a quadratic penalty that grows smoothly below the limits and steeply above;
-  being exactly at a limit costs ``w`` reward units.
-* **Weights** (defaults ``w_c = 10``, ``w_s = 4``, ``P_jump = 10``): one decision stands for a whole maintenance
-  interval (``interval_years``, 1 year by default) and the simulated passage for that interval's traffic, so the
-  response penalties price a year of exposure against a one-off maintenance cost: being at the comfort limit
-  costs as much as 100 kEUR, at the unloading limit 40 kEUR, a wheel jump another 100 kEUR. With these values
-  neither doing nothing nor treating every band is the best policy over the scenario distribution, and a
-  condition-dependent policy beats both (docs/environment.md, "Reward trade-off"). The car-body term is the
-  small one: on this bridge the peak car-body acceleration stays at 0.15-0.6 m/s², far below 1.3 m/s²,
-  while the wheel unloading reaches its limit and wheels jump at high speed (as in the paper's Fig. 13).
+  limit, default 1.3 m/s² (Chinese HSR comfort limit TB 10621 and EN 1990 A2 "good" level, physics.md §4.3);
+  ``p`` = ``exponent`` (default 2): a smooth penalty, ``w_c`` at the limit.
+* ``u_max`` peak wheel-unloading ratio ΔP/P [1] over the wheelsets on the bridge, ``u_lim`` the allowable
+  value, default 0.6 (the quasi-static / allowable limit of GB 5599 and Chinese HSR practice, physics.md
+  §4.3): no safety cost below it, rising linearly to ``w_s`` at full unloading (u = 1); the transient limit
+  0.8 sits half way.
+* ``s_max`` the largest lift of a wheel above the rail on the bridge [m] (the solver summary's
+  ``separation_max``, > 0 only when a wheel lost contact), ``s_ref`` = ``separation_reference_m`` (default
+  1 mm): a wheel jump costs in proportion to its height, up to ``P_jump`` (``contact_loss_penalty``, default
+  10) for a lift of 1 mm or more. The term is graded so that the many tiny lifts of a rough passage
+  (the default scenarios give 0.02 to about 1 mm) do not weigh as much as a real jump. When a summary has no
+  ``separation_max``, a lost contact counts as a full-height jump.
+* **Weights** (defaults ``w_c = 10``, ``w_s = 4``, ``P_jump = 10``): one decision stands for a whole
+  maintenance interval (``interval_years``, 1 year by default) and the simulated passage for that
+  interval's traffic, so the response penalties price a year of exposure against a one-off maintenance
+  cost: being at the comfort limit costs as much as 100 kEUR, full unloading 40 kEUR, a 1 mm wheel jump
+  another 100 kEUR. With these values neither doing nothing nor treating every band is the best policy over
+  the scenario distribution (docs/environment.md, "Reward trade-off"). The car-body term is the small one:
+  on this bridge the peak car-body acceleration stays at 0.15-0.6 m/s², far below 1.3 m/s².
 * **Solver failure** (divergence, non-finite results): ``reward_comfort = 0`` and
-  ``reward_safety = -divergence_penalty`` (default 25, worse than the physical outcomes of the scenario
-  distribution, whose worst is about -19), the cost term is kept (Grid2Op: failure is data, the episode ends
-  with the reason in info).
+  ``reward_safety = -divergence_penalty`` (default 25, worse than every physical outcome: the safety term
+  is at most 14 and the comfort term about 2 in the scenario distribution); the cost term is kept (Grid2Op:
+  failure is data, the episode ends with the reason in info).
 
 The total is the python sum of the three terms in this order, so ``reward == sum(terms.values())`` exactly.
 """
@@ -57,23 +61,26 @@ class RewardFn:
     carbody_acceleration_limit : float
         ``a_lim`` [m/s²], > 0. Default 1.3.
     safety_weight : float
-        ``w_s`` [1], >= 0. Default 4.
+        ``w_s``, safety cost at full unloading [1], >= 0. Default 4.
     unloading_ratio_limit : float
-        ``u_lim`` [1], in (0, 1]. Default 0.8.
+        ``u_lim``, the unloading ratio where the safety cost starts [1], in [0, 1). Default 0.6.
     contact_loss_penalty : float
-        ``P_jump`` [1], >= 0. Default 10.
+        ``P_jump``, penalty of a wheel jump of height >= ``separation_reference_m`` [1], >= 0. Default 10.
+    separation_reference_m : float
+        ``s_ref`` [m], > 0. Default 1e-3.
     divergence_penalty : float
         Safety term when the solver fails [1], >= 0. Default 25.
     exponent : float
-        ``p`` [1], >= 1. Default 2.0.
+        ``p``, exponent of the comfort term [1], >= 1. Default 2.
     """
 
     cost_scale_eur: float = 10_000.0
     comfort_weight: float = 10.0
     carbody_acceleration_limit: float = 1.3
     safety_weight: float = 4.0
-    unloading_ratio_limit: float = 0.8
+    unloading_ratio_limit: float = 0.6
     contact_loss_penalty: float = 10.0
+    separation_reference_m: float = 1e-3
     divergence_penalty: float = 25.0
     exponent: float = 2.0
 
@@ -84,15 +91,15 @@ class RewardFn:
                 raise ValueError(f"reward_fn.{name} must be a finite number, got {v!r}")
             return float(v)
 
-        for name in ("cost_scale_eur", "carbody_acceleration_limit"):
+        for name in ("cost_scale_eur", "carbody_acceleration_limit", "separation_reference_m"):
             if num(name) <= 0:
                 raise ValueError(f"reward_fn.{name} must be > 0, got {getattr(self, name)!r}")
         for name in ("comfort_weight", "safety_weight", "contact_loss_penalty", "divergence_penalty"):
             if num(name) < 0:
                 raise ValueError(f"reward_fn.{name} must be >= 0, got {getattr(self, name)!r}")
-        if not 0 < num("unloading_ratio_limit") <= 1:
+        if not 0 <= num("unloading_ratio_limit") < 1:
             raise ValueError(
-                f"reward_fn.unloading_ratio_limit must be in (0, 1], got {self.unloading_ratio_limit!r}"
+                f"reward_fn.unloading_ratio_limit must be in [0, 1), got {self.unloading_ratio_limit!r}"
             )
         if num("exponent") < 1:
             raise ValueError(f"reward_fn.exponent must be >= 1, got {self.exponent!r}")
@@ -122,6 +129,7 @@ class RewardFn:
         carbody_acceleration_max: float,
         unloading_ratio_max: float,
         contact_lost: bool,
+        separation_max: float | None = None,
         diverged: bool = False,
     ) -> tuple[float, dict[str, float]]:
         """Return ``(total, terms)``; ``terms`` has the keys :data:`REWARD_TERMS` (python floats).
@@ -136,6 +144,9 @@ class RewardFn:
             Peak wheel-unloading ratio [1].
         contact_lost : bool
             Whether any wheel lost contact.
+        separation_max : float or None
+            Largest lift of a wheel above the rail [m] (<= 0 in contact); None or non-finite: unknown (a lost
+            contact then counts as a full-height jump).
         diverged : bool
             Whether the solver failed (the responses are then ignored).
         """
@@ -145,11 +156,16 @@ class RewardFn:
             safety = -float(self.divergence_penalty)
         else:
             a = float(carbody_acceleration_max) / self.carbody_acceleration_limit
-            u = float(unloading_ratio_max) / self.unloading_ratio_limit
             comfort = -self.comfort_weight * abs(a) ** self.exponent
-            safety = -self.safety_weight * abs(u) ** self.exponent
+            ul = self.unloading_ratio_limit
+            excess = max(0.0, min(float(unloading_ratio_max), 1.0) - ul) / (1.0 - ul)
+            safety = -self.safety_weight * excess
             if contact_lost:
-                safety -= self.contact_loss_penalty
+                if separation_max is None or not math.isfinite(float(separation_max)):
+                    severity = 1.0
+                else:
+                    severity = min(1.0, max(0.0, float(separation_max)) / self.separation_reference_m)
+                safety -= self.contact_loss_penalty * severity
         terms = {"reward_cost": float(cost), "reward_comfort": float(comfort), "reward_safety": float(safety)}
         total = float(sum(terms.values()))
         return total, terms

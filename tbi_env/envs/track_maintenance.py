@@ -84,8 +84,8 @@ class TrackMaintenanceEnv(gym.Env):
 
     | method | residual amplitude factor rho(lambda) | default numbers (source) |
     |---|---|---|
-    | grind | `1 - (1 - r_g) / (1 + (lambda/lambda_g)^4)`: short waves only | r_g = 0.2, lambda_g = 1 m (physics.md §5: r 0.1-0.3 below 0.3 m; EN 13231-3 bands up to 1 m) |
-    | tamp | `1 - (1 - r_t) / (1 + (3 m/lambda)^4) / (1 + (lambda/25 m)^2)`: 3-25 m, weakly beyond | r_t = 0.5 (physics.md §5: 30-60 % D1 SD reduction; EN 13848 D1 = 3-25 m) |
+    | grind | `1 - (1 - r_g) / (1 + (lambda/lambda_g)^2)`: short waves, fading over 1-3 m | r_g = 0.2, lambda_g = 1 m (physics.md §5: r 0.1-0.3 below 0.3 m; grinding/milling up to ~1 m, some machines ~3 m) |
+    | tamp | `1 - (1 - r_t) / (1 + (3 m/lambda)^2) / (1 + (lambda/25 m)^2)`: 3-25 m, weakly beyond on both sides | r_t = 0.4 (physics.md §5: r 0.4-0.7 on 3-25 m, 30-60 % D1 SD reduction; EN 13848 D1 = 3-25 m) |
 
     The factor applied to a treated band is `min(1, max(rho(lambda), 0.5 * rms_nominal / rms_now))`: no
     treatment brings a band below half the nominal spectrum's RMS (as-new quality), and none increases
@@ -122,12 +122,15 @@ class TrackMaintenanceEnv(gym.Env):
     - `reward_cost = -C / C0`, with `C` the maintenance cost [EUR] and `C0 = 10 000 EUR`;
     - `reward_comfort = -w_c * (a_max / 1.3 m/s^2)^2`, `a_max` the peak vertical acceleration of the
       central car body, 1.3 m/s^2 the comfort limit (TB 10621, EN 1990 A2 "good"; physics.md §4.3), `w_c = 10`;
-    - `reward_safety = -w_s * (u_max / 0.8)^2 - 10 * [a wheel lost contact]`, `u_max` the peak
-      wheel-unloading ratio (0.8 the transient limit, 0.6 the quasi-static one; physics.md §4.3), `w_s = 4`.
+    - `reward_safety = -w_s * max(0, u_max - 0.6) / (1 - 0.6) - 10 * min(1, s_max / 1 mm)`, `u_max` the
+      peak wheel-unloading ratio on the bridge (no cost up to the allowable 0.6, `w_s = 4` at full unloading,
+      the transient limit 0.8 half way; physics.md §4.3), `s_max` the largest wheel lift above the rail
+      (`summary["separation_max"]`, > 0 only when a wheel lost contact): a wheel jump costs in proportion to
+      its height, 10 for 1 mm or more.
 
     One decision stands for a maintenance interval (`interval_years`, default 1 year) and its passage for that
-    interval's traffic, so the response penalties price a year of exposure against a one-off cost (at the comfort
-    limit 100 kEUR-equivalent, at the unloading limit 40 kEUR, a wheel jump 100 kEUR more).
+    interval's traffic, so the response penalties price a year of exposure against a one-off cost (at the
+    comfort limit 100 kEUR-equivalent, at full unloading 40 kEUR, a 1 mm wheel jump 100 kEUR more).
 
     A solver failure (divergence, non-finite output) ends the episode with `info["solver_failed"] = True`,
     the reason in `info["failure_reason"]`, `reward_comfort = 0` and `reward_safety = -25`
@@ -653,6 +656,7 @@ class TrackMaintenanceEnv(gym.Env):
                 carbody_acceleration_max=float(summary["carbody_acceleration_max"]),
                 unloading_ratio_max=float(summary["unloading_ratio_max"]),
                 contact_lost=bool(summary["contact_lost"]),
+                separation_max=summary.get("separation_max"),
                 diverged=False,
             )
         terms = {k: float(v) for k, v in terms.items()}

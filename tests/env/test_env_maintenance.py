@@ -42,14 +42,14 @@ def test_treating_a_band__never_increases_its_rms(make_small):
 
 
 def test_effect__grinding_short_waves_tamping_d1(make_small):
-    """Grinding reduces 0.1-1 m strongly and leaves >= 5 m alone; tamping reduces 5-12 m and leaves 0.1-1 m."""
+    """Grinding: strong on 0.1-1 m, weak on 1-5 m, ~nothing beyond; tamping: strong on 5-12 m, weak on 0.1-1 m."""
     env = make_small(maintenance={"floor_fraction": 0.0})
     env.reset(options={"scenario": 1})
     rms0 = env.band_rms_true_mm
     g = 1e3 * env.treated_sample([GRIND] * env.n_bands).band_rms(env.bands) / rms0
     t = 1e3 * env.treated_sample([TAMP] * env.n_bands).band_rms(env.bands) / rms0
-    assert g[0] < 0.5 and np.all(g[2:] > 0.999)
-    assert t[0] > 0.99 and t[2] < 0.65 and t[7] > 0.97
+    assert g[0] < 0.55 and g[1] < 0.95 and np.all(g[2:] > 0.98) and np.all(g[5:] > 0.999)
+    assert t[0] > 0.9 and t[2] < 0.65 and t[7] > 0.95
     # the band ratio is the amplitude-weighted residual: sqrt(sum (rho a)^2 / sum a^2) over the band's lines
     # (exact for the long-grid variance; the window RMS scatters about it by a few per cent)
     s = env.spectral_sample
@@ -64,13 +64,17 @@ def test_effect__grinding_short_waves_tamping_d1(make_small):
 def test_residual_factor__closed_form_values():
     m = MaintenanceModel()
     lam = np.array([0.01, 1.0, 2.0, 100.0])
+    # grinding: 1 - (1 - 0.2) / (1 + (lambda / 1 m)^2)
     np.testing.assert_allclose(
-        m.residual(GRIND, lam), [1 - 0.8 / (1 + 1e-8), 0.6, 1 - 0.8 / 17, 1 - 0.8 / (1 + 1e8)]
+        m.residual(GRIND, lam), [1 - 0.8 / (1 + 1e-4), 0.6, 1 - 0.8 / 5, 1 - 0.8 / (1 + 1e4)]
     )
-    lo, hi = 3.0, 25.0
+    # tamping: 1 - (1 - 0.4) / (1 + (3 m / lambda)^2) / (1 + (lambda / 25 m)^2)
     x = np.array([3.0, np.sqrt(75.0), 25.0, 50.0])
-    h = 1 / (1 + (lo / x) ** 4) / (1 + (x / hi) ** 2)
-    np.testing.assert_allclose(m.residual(TAMP, x), 1 - 0.5 * h)
+    h = 1 / (1 + (3.0 / x) ** 2) / (1 + (x / 25.0) ** 2)
+    np.testing.assert_allclose(m.residual(TAMP, x), 1 - 0.6 * h)
+    np.testing.assert_allclose(
+        m.residual(TAMP, np.array([3.0, 25.0])), [1 - 0.6 / 2 / 1.0144, 1 - 0.6 / 2 / 1.0144]
+    )
     np.testing.assert_array_equal(m.residual(LEAVE, x), np.ones(4))
     with pytest.raises(ValueError, match="method"):
         m.residual(3, x)
