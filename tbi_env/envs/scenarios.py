@@ -10,11 +10,11 @@ from one :class:`numpy.random.SeedSequence`,
     np.random.SeedSequence([SCENARIO_TAG, SCENARIO_SET_VERSION, SPLIT_CODES[split], index])
 
 which is spawned into four independent streams: *condition* (speed, quality, age, growth rates),
-*irregularity* (the phases of the sample), *run* (the speeds of later passages) and *noise* (the
-measurement noise of the observations). So scenario ``(split, index)`` is fixed by the split, the index and the scenario-set version alone
-(for a given environment configuration: bands, speed range, spectrum, model window), every policy can be
-evaluated on exactly the same passages, and the phases of a scenario do not change when the condition
-parameters do.
+*irregularity* (the phases of the sample), *run* (the speeds of later passages) and *noise* (the measurement
+noise of the observations). So scenario ``(split, index)`` is fixed by the split, the index and the
+scenario-set version alone (for a given environment configuration: bands, speed range, spectrum, model
+window), every policy can be evaluated on exactly the same passages, and the phases of a scenario do not
+change when the condition parameters do.
 
 Splits
 ------
@@ -33,18 +33,17 @@ coincide with a validation or test scenario (different split code in the seed en
 
 Track condition
 ---------------
-Per band ``k`` (documented in :class:`ScenarioGenerator`): post-maintenance quality
-``q_k ~ LogNormal(log(quality_median), quality_sigma)`` (default median 0.5 = the maintenance quality
-floor), time since the band was last treated ``age_k ~ Uniform(0, age_max_years)``, growth rate ``b_k = b_nominal_k * LogNormal(0, growth_rate_sigma)``
-(:mod:`tbi_env.envs.deterioration`), and the amplitude factor relative to the nominal spectrum
-``c_k = q_k * exp(b_k * age_k)``. The log-normal is the natural law for a positive multiplicative
-factor; the defaults give a median factor of about 0.74 with a 5-95 % range of about 0.42-1.8, i.e. from
-tracks clearly better than the German low-interference spectrum (``c = 1``) to tracks worse than the
-German high-interference one (``c ~= 1.64``, the square root of the ratio of their ``A`` coefficients).
-For scale: the D1 (3-25 m) standard deviation of the nominal spectrum is about 1.1 mm, inside the
-EN 13848-5 alert-limit range of 1.0-1.5 mm for 230-300 km/h (physics.md §4.2, [M]), so ``c ~ 2`` is a track
-well past its intervention level.
-"""
+Per band ``k`` (documented in :class:`ScenarioGenerator`): post-maintenance quality ``q_k ~
+LogNormal(log(quality_median), quality_sigma)`` (default median 0.5 = the maintenance quality floor), time
+since the band was last treated ``age_k ~ Uniform(0, age_max_years)``, growth rate ``b_k = b_nominal_k *
+LogNormal(0, growth_rate_sigma)`` (:mod:`tbi_env.envs.deterioration`), and the amplitude factor relative to
+the nominal spectrum ``c_k = q_k * exp(b_k * age_k)``. The log-normal is the natural law for a positive
+multiplicative factor; the defaults give a median factor of about 0.74 with a 5-95 % range of about
+0.42-1.8, i.e. from tracks clearly better than the German low-interference spectrum (``c = 1``) to tracks
+worse than the German high-interference one (``c ~= 1.64``, the square root of the ratio of their ``A``
+coefficients). For scale: the D1 (3-25 m) standard deviation of the nominal spectrum is about 1.1 mm, inside
+the EN 13848-5 alert-limit range of 1.0-1.5 mm for 230-300 km/h (physics.md §4.2, [M]), so ``c ~ 2`` is a
+track well past its intervention level. """
 
 from __future__ import annotations
 

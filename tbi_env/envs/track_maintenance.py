@@ -110,10 +110,11 @@ class TrackMaintenanceEnv(gym.Env):
     | 2n+1 (only if passages > 1) | `passages_left` | 1 | passages still to run / passages | [0, 1] |
 
     The band RMS is the RMS over the irregularity window of the band component of the irregularity, with
-    optional relative measurement noise (`observation_noise`, a normal factor `1 + sigma * N(0, 1)`,
-    drawn from the scenario's own noise stream); the nominal band RMS is `sqrt` of the nominal spectrum's
-    variance over the band (0.019, 0.19, 0.49, 0.64, 0.76, 1.35, 1.34, 1.82 mm for the default bands and german-low), so a band entry reads
-    as the band's amplitude factor relative to the nominal spectrum. Values beyond the bounds are clipped.
+    optional relative measurement noise (`observation_noise`, a normal factor `1 + sigma * N(0, 1)`, drawn
+    from the scenario's own noise stream); the nominal band RMS is `sqrt` of the nominal spectrum's variance
+    over the band (0.019, 0.19, 0.49, 0.64, 0.76, 1.35, 1.34, 1.82 mm for the default bands and german-low),
+    so a band entry reads as the band's amplitude factor relative to the nominal spectrum. Values beyond the
+    bounds are clipped.
 
     ## Rewards
 
@@ -132,15 +133,15 @@ class TrackMaintenanceEnv(gym.Env):
     interval's traffic, so the response penalties price a year of exposure against a one-off cost (at the
     comfort limit 100 kEUR-equivalent, at full unloading 40 kEUR, a 1 mm wheel jump 100 kEUR more).
 
-    A solver failure (divergence, non-finite output) ends the episode with `info["solver_failed"] = True`,
-    the reason in `info["failure_reason"]`, `reward_comfort = 0` and `reward_safety = -25`
-    (`divergence_penalty`); it never raises inside `step`. All weights, limits and penalties are fields of
-    `RewardFn` (argument `reward_fn`); any callable with the same keyword signature returning
-    `(total, terms)` can replace it. The terms are in `info` (`reward_cost`, `reward_comfort`,
-    `reward_safety`) with `maintenance_cost_eur`, the cost breakdown `cost`, `carbody_acceleration_max`
-    [m/s^2], `unloading_ratio_max`, `contact_lost`, the solver `summary`, `speed_kmh`, `resolved_wavelength_min_m`,
-    `band_rms_true_mm` (before the maintenance) and `band_rms_true_after_mm`, `action`, `scenario`,
-    `passage`, `solver_failed`, `failure_reason`. No wall-clock time is put in `info`.
+    A solver failure (divergence, non-finite output) ends the episode with `info["solver_failed"] = True`, the
+    reason in `info["failure_reason"]`, `reward_comfort = 0` and `reward_safety = -25` (`divergence_penalty`);
+    it never raises inside `step`. All weights, limits and penalties are fields of `RewardFn` (argument
+    `reward_fn`); any callable with the same keyword signature returning `(total, terms)` can replace it. The
+    terms are in `info` (`reward_cost`, `reward_comfort`, `reward_safety`) with `maintenance_cost_eur`, the
+    cost breakdown `cost`, `carbody_acceleration_max` [m/s^2], `unloading_ratio_max`, `contact_lost`, the
+    solver `summary`, `speed_kmh`, `resolved_wavelength_min_m`, `band_rms_true_mm` (before the maintenance)
+    and `band_rms_true_after_mm`, `action`, `scenario`, `passage`, `solver_failed`, `failure_reason`. No
+    wall-clock time is put in `info`.
 
     With the defaults neither doing nothing nor treating everything is optimal over the scenario
     distribution; a condition-dependent policy does better (docs/environment.md, "Reward trade-off").
@@ -157,11 +158,12 @@ class TrackMaintenanceEnv(gym.Env):
 
     - the train speed, uniform on `speed_range_kmh` (default 200-400 km/h, the paper's range);
     - the track condition per band: post-maintenance quality `q ~ LogNormal(log 0.5, 0.25)` (median = the
-      as-new floor of the maintenance model), years since the band was last treated `age ~ U(0, 5)`, growth rate `b = b_nominal * LogNormal(0, 0.3)` (b_nominal 0.3 /yr
-      below 1 m, 0.2 /yr for 1-25 m, 0.12 /yr for 25-70 m, 0.08 /yr beyond), and amplitude factor
-      `c = q * exp(b * age)` relative to the nominal spectrum (median about 0.74, 5-95 % about 0.42-1.8; the German
-      high-interference spectrum corresponds to c = 1.64, and the nominal D1 standard deviation of about 1.1 mm is
-      inside the EN 13848-5 alert range for 230-300 km/h);
+      as-new floor of the maintenance model), years since the band was last treated `age ~ U(0, 5)`, growth
+      rate `b = b_nominal * LogNormal(0, 0.3)` (b_nominal 0.3 /yr below 1 m, 0.2 /yr for 1-25 m, 0.12 /yr for
+      25-70 m, 0.08 /yr beyond), and amplitude factor `c = q * exp(b * age)` relative to the nominal spectrum
+      (median about 0.74, 5-95 % about 0.42-1.8; the German high-interference spectrum corresponds to c =
+      1.64, and the nominal D1 standard deviation of about 1.1 mm is inside the EN 13848-5 alert range for
+      230-300 km/h);
     - a fresh irregularity sample of the nominal spectrum over the full band (random phases on a long
       periodic grid, `tbi_env.irregularity.sample_spectrum`) covering the whole wheel path, with the
       band amplitudes multiplied by `c`;
