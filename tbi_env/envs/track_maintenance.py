@@ -227,7 +227,7 @@ class TrackMaintenanceEnv(gym.Env):
         model: Any = "paper",
         bands: Sequence[Sequence[float]] | None = None,
         spectrum: str = "german-low",
-        speed_range_kmh: Sequence[float] = (200.0, 400.0),
+        speed_range_kmh: Sequence[float] = [200.0, 400.0],  # noqa: B006  (JSON list; never mutated)
         passages: int = 1,
         dt: float | None = 5e-4,
         steps_per_wavelength: float | None = 10.0,

@@ -51,9 +51,9 @@ def test_default_kwargs__are_plain_json_values():
 
     sig = inspect.signature(tbi_env.envs.TrackMaintenanceEnv.__init__)
     defaults = {k: p.default for k, p in sig.parameters.items() if p.default is not inspect.Parameter.empty}
-    # tuples are JSON arrays too, but the brief asks for lists; check JSON round trip of every default
+    # plain JSON values only (lists, not tuples): each default survives a JSON round trip unchanged
     for k, v in defaults.items():
-        assert json.loads(json.dumps(v)) == (list(v) if isinstance(v, tuple) else v), k
+        assert json.loads(json.dumps(v)) == v and not isinstance(v, tuple), k
 
 
 def test_check_env__gymnasium_passes_without_unexpected_warnings():
