@@ -21,6 +21,16 @@ bridge position, or two embankment rail nodes, per block), each step:
 4. the structure update ``u = A⁻¹(b − Nᵀ F)`` (second banded solve) and the train update
    ``u_v = w0 + A_v⁻¹ Eᵀ F``; Newmark velocity and acceleration updates.
 
+Implementation notes (speed, H6): the effective load is generated straight-line block code
+compiled with LLVM's SLP vectoriser (4 SIMD lanes = the 4 rows of a block; numba leaves SLP off by
+default, :func:`_slp_vectorize` turns it on for these kernels only); blocks holding two embankment
+rail nodes skip the structurally zero columns of their block rows and of E_b, F_b (exact zeros);
+the backward sweep of step 2 runs only from the window front down to the rearmost wheel in contact
+(all the contact problem reads), and the forward sweep of step 4 restarts at that wheel (below it
+``b − Nᵀ F = b``); the last backward sweep is fused with the Newmark update. The sweeps subtract
+the coupling terms as a chain of fused multiply-adds (shorter latency): results equal the earlier
+kernel to rounding (≈ 1e-12 relative in contact forces).
+
 This is exactly the coupled Newmark step of the full system (the parity test checks it against the
 sparse re-assemble-and-solve baseline in :mod:`tbi_env.physics.reference`).
 """
@@ -29,8 +39,10 @@ from __future__ import annotations
 
 import math
 from collections import OrderedDict
+from contextlib import contextmanager
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from numba import njit
 
@@ -203,128 +215,150 @@ def block_solve(Dinv, B, y, lo, hi):  # pragma: no cover - numba
             )
 
 
-@njit(cache=True)
-def block_symv2(MD, ML, CD, CL, w1, w2, out, lo, hi):  # pragma: no cover - numba
-    """out = M w1 + C w2 on blocks lo..hi for block-tridiagonal symmetric M, C."""
-    for b in range(lo, hi + 1):
-        o = 4 * b
-        for i in range(4):
-            s = 0.0
-            for k in range(4):
-                s += MD[b, i, k] * w1[o + k] + CD[b, i, k] * w2[o + k]
-            if b > lo:
-                p = o - 4
-                for k in range(4):
-                    s += ML[b, i, k] * w1[p + k] + CL[b, i, k] * w2[p + k]
-            if b < hi:
-                q = o + 4
-                for k in range(4):
-                    s += ML[b + 1, k, i] * w1[q + k] + CL[b + 1, k, i] * w2[q + k]
-            out[o + i] = s
+def fast_factor_arrays(Dinv: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """FD (nb, 3, 4, 4) = [Dinv_b, E_b = Dinv_b B_b, F_b = Dinv_bᵀ B_{b+1}ᵀ] of the sweeps."""
+    FD = np.zeros((Dinv.shape[0], 3, 4, 4))
+    FD[:, 0] = np.tril(Dinv)
+    FD[1:, 1] = np.einsum("bij,bjk->bik", Dinv[1:], B[1:])
+    FD[:-1, 2] = np.einsum("bji,bkj->bik", Dinv[:-1], B[1:])
+    return FD
 
 
-@njit(cache=True, fastmath={"contract"})
-def fast_solve(FD, y, lo, hi):  # pragma: no cover - numba
-    """Solve L Lᵀ x = y in place on blocks lo..hi of a ghost-padded vector (block b at 4(b+1)).
+def block_types(RM: np.ndarray, RC: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Unique (M, C) block rows: (TM (n_types, 12, 4), TC, btype (nb,)) with RM[b] = TM[btype[b]]."""
+    keys: dict[bytes, int] = {}
+    btype = np.empty(RM.shape[0], dtype=np.int64)
+    reps = []
+    for b in range(RM.shape[0]):
+        k = RM[b].tobytes() + RC[b].tobytes()
+        if k not in keys:
+            keys[k] = len(reps)
+            reps.append(b)
+        btype[b] = keys[k]
+    return np.ascontiguousarray(RM[reps]), np.ascontiguousarray(RC[reps]), btype
 
-    ``FD[b] = [Dinv_b, E_b, F_b]`` with E_b = Dinv_b B_b and F_b = Dinv_bᵀ B_{b+1}ᵀ: forward
-    ``y_b = Dinv_b y_b − E_b y_{b−1}``, backward ``x_b = Dinv_bᵀ y_b − F_b x_{b+1}``. Values outside
-    lo..hi are treated as zero.
+
+def row_blocks(Dg: np.ndarray, Lo: np.ndarray) -> np.ndarray:
+    """(nb, 12, 4) transposed block rows [A_b,b−1 | A_bb | A_b,b+1] of a block-tridiagonal symmetric A."""
+    nb = Dg.shape[0]
+    R = np.zeros((nb, 4, 12))
+    R[1:, :, 0:4] = Lo[1:]
+    R[:, :, 4:8] = Dg
+    R[:-1, :, 8:12] = np.transpose(Lo[1:], (0, 2, 1))
+    return np.ascontiguousarray(np.transpose(R, (0, 2, 1)))
+
+
+@njit(cache=True, inline="always")
+def _chol_solve_small(W, idx, m, g, out):  # pragma: no cover - numba
+    """Solve W[idx,idx] x = g[idx] (SPD, m = len) by dense Cholesky; x into out[idx]."""
+    Lm = np.zeros((m, m))
+    for i in range(m):
+        for j in range(i + 1):
+            s = W[idx[i], idx[j]]
+            for k in range(j):
+                s -= Lm[i, k] * Lm[j, k]
+            if i == j:
+                if not s > 0.0:
+                    return False
+                Lm[i, i] = math.sqrt(s)
+            else:
+                Lm[i, j] = s / Lm[j, j]
+    y = np.empty(m)
+    for i in range(m):
+        s = g[idx[i]]
+        for k in range(i):
+            s -= Lm[i, k] * y[k]
+        y[i] = s / Lm[i, i]
+    for i in range(m - 1, -1, -1):
+        s = y[i]
+        for k in range(i + 1, m):
+            s -= Lm[k, i] * y[k]
+        y[i] = s / Lm[i, i]
+    for i in range(m):
+        out[idx[i]] = y[i]
+    return True
+
+
+@njit(cache=True, inline="always")
+def solve_contact(W, Wc, g0, active, contact_loss, F):  # pragma: no cover - numba
+    """Contact forces F (n_c) with W = G + H + I/k_H and Wc = G + H.
+
+    Without contact loss: W F = g0. With contact loss: the complementarity F ≥ 0, δ = g0 − Wc F,
+    F = k_H max(δ, 0) (equivalently W_SS F_S = g0_S on the contact set S, δ ≤ 0 off it), by block
+    pivoting from ``active`` (updated in place); PGS fallback. Returns the number of iterations
+    (negative on failure).
     """
-    p0 = 0.0
-    p1 = 0.0
-    p2 = 0.0
-    p3 = 0.0
-    for b in range(lo, hi + 1):
-        o = 4 * b + 4
-        b0 = y[o]
-        b1 = y[o + 1]
-        b2 = y[o + 2]
-        b3 = y[o + 3]
-        c0 = FD[b, 0, 0, 0] * b0
-        c1 = FD[b, 0, 1, 0] * b0 + FD[b, 0, 1, 1] * b1
-        c2 = FD[b, 0, 2, 0] * b0 + FD[b, 0, 2, 1] * b1 + FD[b, 0, 2, 2] * b2
-        c3 = FD[b, 0, 3, 0] * b0 + FD[b, 0, 3, 1] * b1 + FD[b, 0, 3, 2] * b2 + FD[b, 0, 3, 3] * b3
-        q0 = c0 - ((FD[b, 1, 0, 0] * p0 + FD[b, 1, 0, 1] * p1) + (FD[b, 1, 0, 2] * p2 + FD[b, 1, 0, 3] * p3))
-        q1 = c1 - ((FD[b, 1, 1, 0] * p0 + FD[b, 1, 1, 1] * p1) + (FD[b, 1, 1, 2] * p2 + FD[b, 1, 1, 3] * p3))
-        q2 = c2 - ((FD[b, 1, 2, 0] * p0 + FD[b, 1, 2, 1] * p1) + (FD[b, 1, 2, 2] * p2 + FD[b, 1, 2, 3] * p3))
-        q3 = c3 - ((FD[b, 1, 3, 0] * p0 + FD[b, 1, 3, 1] * p1) + (FD[b, 1, 3, 2] * p2 + FD[b, 1, 3, 3] * p3))
-        y[o] = q0
-        y[o + 1] = q1
-        y[o + 2] = q2
-        y[o + 3] = q3
-        p0 = q0
-        p1 = q1
-        p2 = q2
-        p3 = q3
-    p0 = 0.0
-    p1 = 0.0
-    p2 = 0.0
-    p3 = 0.0
-    for b in range(hi, lo - 1, -1):
-        o = 4 * b + 4
-        b0 = y[o]
-        b1 = y[o + 1]
-        b2 = y[o + 2]
-        b3 = y[o + 3]
-        c0 = FD[b, 0, 0, 0] * b0 + FD[b, 0, 1, 0] * b1 + FD[b, 0, 2, 0] * b2 + FD[b, 0, 3, 0] * b3
-        c1 = FD[b, 0, 1, 1] * b1 + FD[b, 0, 2, 1] * b2 + FD[b, 0, 3, 1] * b3
-        c2 = FD[b, 0, 2, 2] * b2 + FD[b, 0, 3, 2] * b3
-        c3 = FD[b, 0, 3, 3] * b3
-        q0 = c0 - ((FD[b, 2, 0, 0] * p0 + FD[b, 2, 0, 1] * p1) + (FD[b, 2, 0, 2] * p2 + FD[b, 2, 0, 3] * p3))
-        q1 = c1 - ((FD[b, 2, 1, 0] * p0 + FD[b, 2, 1, 1] * p1) + (FD[b, 2, 1, 2] * p2 + FD[b, 2, 1, 3] * p3))
-        q2 = c2 - ((FD[b, 2, 2, 0] * p0 + FD[b, 2, 2, 1] * p1) + (FD[b, 2, 2, 2] * p2 + FD[b, 2, 2, 3] * p3))
-        q3 = c3 - ((FD[b, 2, 3, 0] * p0 + FD[b, 2, 3, 1] * p1) + (FD[b, 2, 3, 2] * p2 + FD[b, 2, 3, 3] * p3))
-        y[o] = q0
-        y[o + 1] = q1
-        y[o + 2] = q2
-        y[o + 3] = q3
-        p0 = q0
-        p1 = q1
-        p2 = q2
-        p3 = q3
+    n = g0.shape[0]
+    idx = np.empty(n, dtype=np.int64)
+    if not contact_loss:
+        for i in range(n):
+            idx[i] = i
+            active[i] = True
+        if not _chol_solve_small(W, idx, n, g0, F):
+            return -1
+        return 1
+    for it in range(1, 60):
+        m = 0
+        for i in range(n):
+            F[i] = 0.0
+            if active[i]:
+                idx[m] = i
+                m += 1
+        if m > 0:
+            if not _chol_solve_small(W, idx, m, g0, F):
+                return -1
+        changed = False
+        for i in range(n):
+            if active[i]:
+                if F[i] < 0.0:
+                    active[i] = False
+                    changed = True
+            else:
+                d = g0[i]
+                for k in range(n):
+                    d -= Wc[i, k] * F[k]
+                if d > 0.0:
+                    active[i] = True
+                    changed = True
+        if not changed:
+            return it
+    # fallback: projected Gauss-Seidel (converges for SPD W)
+    for i in range(n):
+        F[i] = max(F[i], 0.0)
+    for sweep in range(100000):
+        dmax = 0.0
+        fmax = 1e-300
+        for i in range(n):
+            s = g0[i]
+            for k in range(n):
+                if k != i:
+                    s -= W[i, k] * F[k]
+            fn = s / W[i, i]
+            if fn < 0.0:
+                fn = 0.0
+            dd = abs(fn - F[i])
+            if dd > dmax:
+                dmax = dd
+            F[i] = fn
+            if fn > fmax:
+                fmax = fn
+        if dmax <= 1e-15 * fmax:
+            for i in range(n):
+                active[i] = F[i] > 0.0
+            return 1000 + sweep
+    return -2
 
 
-@njit(cache=True, fastmath={"contract"})
-def _fwd_block(FD, b, s0, s1, s2, s3, p0, p1, p2, p3):  # pragma: no cover - numba
-    """One forward step of :func:`fast_solve`: Dinv_b s − E_b p."""
-    c0 = FD[b, 0, 0, 0] * s0
-    c1 = FD[b, 0, 1, 0] * s0 + FD[b, 0, 1, 1] * s1
-    c2 = FD[b, 0, 2, 0] * s0 + FD[b, 0, 2, 1] * s1 + FD[b, 0, 2, 2] * s2
-    c3 = FD[b, 0, 3, 0] * s0 + FD[b, 0, 3, 1] * s1 + FD[b, 0, 3, 2] * s2 + FD[b, 0, 3, 3] * s3
-    q0 = c0 - ((FD[b, 1, 0, 0] * p0 + FD[b, 1, 0, 1] * p1) + (FD[b, 1, 0, 2] * p2 + FD[b, 1, 0, 3] * p3))
-    q1 = c1 - ((FD[b, 1, 1, 0] * p0 + FD[b, 1, 1, 1] * p1) + (FD[b, 1, 1, 2] * p2 + FD[b, 1, 1, 3] * p3))
-    q2 = c2 - ((FD[b, 1, 2, 0] * p0 + FD[b, 1, 2, 1] * p1) + (FD[b, 1, 2, 2] * p2 + FD[b, 1, 2, 3] * p3))
-    q3 = c3 - ((FD[b, 1, 3, 0] * p0 + FD[b, 1, 3, 1] * p1) + (FD[b, 1, 3, 2] * p2 + FD[b, 1, 3, 3] * p3))
-    return q0, q1, q2, q3
+@njit(cache=True, fastmath={"contract"}, inline="always")
+def rhs_full(TM, TC, segs, w1, w2, fx, bs, lo, hi):  # pragma: no cover - numba
+    """``bs = M w1 + C w2 + fx`` on the runs of ``segs`` with ``segs[:, 3] == 0`` (block-row columns 0..11).
 
-
-@njit(cache=True, fastmath={"contract"})
-def _bwd_block(FD, b, y0, y1, y2, y3, p0, p1, p2, p3):  # pragma: no cover - numba
-    """One backward step of :func:`fast_solve`: Dinv_bᵀ y − F_b p."""
-    c0 = FD[b, 0, 0, 0] * y0 + FD[b, 0, 1, 0] * y1 + FD[b, 0, 2, 0] * y2 + FD[b, 0, 3, 0] * y3
-    c1 = FD[b, 0, 1, 1] * y1 + FD[b, 0, 2, 1] * y2 + FD[b, 0, 3, 1] * y3
-    c2 = FD[b, 0, 2, 2] * y2 + FD[b, 0, 3, 2] * y3
-    c3 = FD[b, 0, 3, 3] * y3
-    q0 = c0 - ((FD[b, 2, 0, 0] * p0 + FD[b, 2, 0, 1] * p1) + (FD[b, 2, 0, 2] * p2 + FD[b, 2, 0, 3] * p3))
-    q1 = c1 - ((FD[b, 2, 1, 0] * p0 + FD[b, 2, 1, 1] * p1) + (FD[b, 2, 1, 2] * p2 + FD[b, 2, 1, 3] * p3))
-    q2 = c2 - ((FD[b, 2, 2, 0] * p0 + FD[b, 2, 2, 1] * p1) + (FD[b, 2, 2, 2] * p2 + FD[b, 2, 2, 3] * p3))
-    q3 = c3 - ((FD[b, 2, 3, 0] * p0 + FD[b, 2, 3, 1] * p1) + (FD[b, 2, 3, 2] * p2 + FD[b, 2, 3, 3] * p3))
-    return q0, q1, q2, q3
-
-
-@njit(cache=True, fastmath={"contract"})
-def fused_rhs_forward(FD, TM, TC, segs, w1, w2, fx, bs, y, lo, hi):  # pragma: no cover - numba
-    """Effective load ``bs = M w1 + C w2 + fx`` and the forward sweep ``y = L⁻¹ bs`` in one pass.
-
-    M and C block rows come by runs ``segs`` (first block, end block, type) of equal type; the 96
-    coefficients of a run are loaded once (generated code: 12 columns × 4 rows, M and C).
+    Generated straight-line code (4 independent row sums, coefficients of a run hoisted): with
+    SLP vectorisation (see :func:`_slp_vectorize`) the 4 rows of a block become one SIMD lane each.
     """
-    p0 = 0.0
-    p1 = 0.0
-    p2 = 0.0
-    p3 = 0.0
     for sg in range(segs.shape[0]):
+        if segs[sg, 3] != 0:
+            continue
         s = max(segs[sg, 0], lo)
         e = min(segs[sg, 1], hi + 1)
         if s >= e:
@@ -426,185 +460,417 @@ def fused_rhs_forward(FD, TM, TC, segs, w1, w2, fx, bs, y, lo, hi):  # pragma: n
         c11_2 = TC[t, 11, 2]
         m11_3 = TM[t, 11, 3]
         c11_3 = TC[t, 11, 3]
-        for b in range(s, e):
-            o = 4 * b
-            x0 = w1[o + 0]
-            z0 = w2[o + 0]
-            x1 = w1[o + 1]
-            z1 = w2[o + 1]
-            x2 = w1[o + 2]
-            z2 = w2[o + 2]
-            x3 = w1[o + 3]
-            z3 = w2[o + 3]
-            x4 = w1[o + 4]
-            z4 = w2[o + 4]
-            x5 = w1[o + 5]
-            z5 = w2[o + 5]
-            x6 = w1[o + 6]
-            z6 = w2[o + 6]
-            x7 = w1[o + 7]
-            z7 = w2[o + 7]
-            x8 = w1[o + 8]
-            z8 = w2[o + 8]
-            x9 = w1[o + 9]
-            z9 = w2[o + 9]
-            x10 = w1[o + 10]
-            z10 = w2[o + 10]
-            x11 = w1[o + 11]
-            z11 = w2[o + 11]
-            s0 = (
-                fx[o + 4]
-                + m0_0 * x0
-                + c0_0 * z0
-                + m1_0 * x1
-                + c1_0 * z1
-                + m2_0 * x2
-                + c2_0 * z2
-                + m3_0 * x3
-                + c3_0 * z3
-                + m4_0 * x4
-                + c4_0 * z4
-                + m5_0 * x5
-                + c5_0 * z5
-                + m6_0 * x6
-                + c6_0 * z6
-                + m7_0 * x7
-                + c7_0 * z7
-                + m8_0 * x8
-                + c8_0 * z8
-                + m9_0 * x9
-                + c9_0 * z9
-                + m10_0 * x10
-                + c10_0 * z10
-                + m11_0 * x11
-                + c11_0 * z11
-            )
-            s1 = (
-                fx[o + 5]
-                + m0_1 * x0
-                + c0_1 * z0
-                + m1_1 * x1
-                + c1_1 * z1
-                + m2_1 * x2
-                + c2_1 * z2
-                + m3_1 * x3
-                + c3_1 * z3
-                + m4_1 * x4
-                + c4_1 * z4
-                + m5_1 * x5
-                + c5_1 * z5
-                + m6_1 * x6
-                + c6_1 * z6
-                + m7_1 * x7
-                + c7_1 * z7
-                + m8_1 * x8
-                + c8_1 * z8
-                + m9_1 * x9
-                + c9_1 * z9
-                + m10_1 * x10
-                + c10_1 * z10
-                + m11_1 * x11
-                + c11_1 * z11
-            )
-            s2 = (
-                fx[o + 6]
-                + m0_2 * x0
-                + c0_2 * z0
-                + m1_2 * x1
-                + c1_2 * z1
-                + m2_2 * x2
-                + c2_2 * z2
-                + m3_2 * x3
-                + c3_2 * z3
-                + m4_2 * x4
-                + c4_2 * z4
-                + m5_2 * x5
-                + c5_2 * z5
-                + m6_2 * x6
-                + c6_2 * z6
-                + m7_2 * x7
-                + c7_2 * z7
-                + m8_2 * x8
-                + c8_2 * z8
-                + m9_2 * x9
-                + c9_2 * z9
-                + m10_2 * x10
-                + c10_2 * z10
-                + m11_2 * x11
-                + c11_2 * z11
-            )
-            s3 = (
-                fx[o + 7]
-                + m0_3 * x0
-                + c0_3 * z0
-                + m1_3 * x1
-                + c1_3 * z1
-                + m2_3 * x2
-                + c2_3 * z2
-                + m3_3 * x3
-                + c3_3 * z3
-                + m4_3 * x4
-                + c4_3 * z4
-                + m5_3 * x5
-                + c5_3 * z5
-                + m6_3 * x6
-                + c6_3 * z6
-                + m7_3 * x7
-                + c7_3 * z7
-                + m8_3 * x8
-                + c8_3 * z8
-                + m9_3 * x9
-                + c9_3 * z9
-                + m10_3 * x10
-                + c10_3 * z10
-                + m11_3 * x11
-                + c11_3 * z11
-            )
-            bs[o + 4] = s0
-            bs[o + 5] = s1
-            bs[o + 6] = s2
-            bs[o + 7] = s3
-            p0, p1, p2, p3 = _fwd_block(FD, b, s0, s1, s2, s3, p0, p1, p2, p3)
-            y[o + 4] = p0
-            y[o + 5] = p1
-            y[o + 6] = p2
-            y[o + 7] = p3
+        for b in range(np.uint64(s), np.uint64(e)):
+            o = b * np.uint64(4)
+            s0 = fx[o + np.uint64(4)]
+            s1 = fx[o + np.uint64(5)]
+            s2 = fx[o + np.uint64(6)]
+            s3 = fx[o + np.uint64(7)]
+            x = w1[o + np.uint64(0)]
+            z = w2[o + np.uint64(0)]
+            s0 = s0 + m0_0 * x
+            s0 = s0 + c0_0 * z
+            s1 = s1 + m0_1 * x
+            s1 = s1 + c0_1 * z
+            s2 = s2 + m0_2 * x
+            s2 = s2 + c0_2 * z
+            s3 = s3 + m0_3 * x
+            s3 = s3 + c0_3 * z
+            x = w1[o + np.uint64(1)]
+            z = w2[o + np.uint64(1)]
+            s0 = s0 + m1_0 * x
+            s0 = s0 + c1_0 * z
+            s1 = s1 + m1_1 * x
+            s1 = s1 + c1_1 * z
+            s2 = s2 + m1_2 * x
+            s2 = s2 + c1_2 * z
+            s3 = s3 + m1_3 * x
+            s3 = s3 + c1_3 * z
+            x = w1[o + np.uint64(2)]
+            z = w2[o + np.uint64(2)]
+            s0 = s0 + m2_0 * x
+            s0 = s0 + c2_0 * z
+            s1 = s1 + m2_1 * x
+            s1 = s1 + c2_1 * z
+            s2 = s2 + m2_2 * x
+            s2 = s2 + c2_2 * z
+            s3 = s3 + m2_3 * x
+            s3 = s3 + c2_3 * z
+            x = w1[o + np.uint64(3)]
+            z = w2[o + np.uint64(3)]
+            s0 = s0 + m3_0 * x
+            s0 = s0 + c3_0 * z
+            s1 = s1 + m3_1 * x
+            s1 = s1 + c3_1 * z
+            s2 = s2 + m3_2 * x
+            s2 = s2 + c3_2 * z
+            s3 = s3 + m3_3 * x
+            s3 = s3 + c3_3 * z
+            x = w1[o + np.uint64(4)]
+            z = w2[o + np.uint64(4)]
+            s0 = s0 + m4_0 * x
+            s0 = s0 + c4_0 * z
+            s1 = s1 + m4_1 * x
+            s1 = s1 + c4_1 * z
+            s2 = s2 + m4_2 * x
+            s2 = s2 + c4_2 * z
+            s3 = s3 + m4_3 * x
+            s3 = s3 + c4_3 * z
+            x = w1[o + np.uint64(5)]
+            z = w2[o + np.uint64(5)]
+            s0 = s0 + m5_0 * x
+            s0 = s0 + c5_0 * z
+            s1 = s1 + m5_1 * x
+            s1 = s1 + c5_1 * z
+            s2 = s2 + m5_2 * x
+            s2 = s2 + c5_2 * z
+            s3 = s3 + m5_3 * x
+            s3 = s3 + c5_3 * z
+            x = w1[o + np.uint64(6)]
+            z = w2[o + np.uint64(6)]
+            s0 = s0 + m6_0 * x
+            s0 = s0 + c6_0 * z
+            s1 = s1 + m6_1 * x
+            s1 = s1 + c6_1 * z
+            s2 = s2 + m6_2 * x
+            s2 = s2 + c6_2 * z
+            s3 = s3 + m6_3 * x
+            s3 = s3 + c6_3 * z
+            x = w1[o + np.uint64(7)]
+            z = w2[o + np.uint64(7)]
+            s0 = s0 + m7_0 * x
+            s0 = s0 + c7_0 * z
+            s1 = s1 + m7_1 * x
+            s1 = s1 + c7_1 * z
+            s2 = s2 + m7_2 * x
+            s2 = s2 + c7_2 * z
+            s3 = s3 + m7_3 * x
+            s3 = s3 + c7_3 * z
+            x = w1[o + np.uint64(8)]
+            z = w2[o + np.uint64(8)]
+            s0 = s0 + m8_0 * x
+            s0 = s0 + c8_0 * z
+            s1 = s1 + m8_1 * x
+            s1 = s1 + c8_1 * z
+            s2 = s2 + m8_2 * x
+            s2 = s2 + c8_2 * z
+            s3 = s3 + m8_3 * x
+            s3 = s3 + c8_3 * z
+            x = w1[o + np.uint64(9)]
+            z = w2[o + np.uint64(9)]
+            s0 = s0 + m9_0 * x
+            s0 = s0 + c9_0 * z
+            s1 = s1 + m9_1 * x
+            s1 = s1 + c9_1 * z
+            s2 = s2 + m9_2 * x
+            s2 = s2 + c9_2 * z
+            s3 = s3 + m9_3 * x
+            s3 = s3 + c9_3 * z
+            x = w1[o + np.uint64(10)]
+            z = w2[o + np.uint64(10)]
+            s0 = s0 + m10_0 * x
+            s0 = s0 + c10_0 * z
+            s1 = s1 + m10_1 * x
+            s1 = s1 + c10_1 * z
+            s2 = s2 + m10_2 * x
+            s2 = s2 + c10_2 * z
+            s3 = s3 + m10_3 * x
+            s3 = s3 + c10_3 * z
+            x = w1[o + np.uint64(11)]
+            z = w2[o + np.uint64(11)]
+            s0 = s0 + m11_0 * x
+            s0 = s0 + c11_0 * z
+            s1 = s1 + m11_1 * x
+            s1 = s1 + c11_1 * z
+            s2 = s2 + m11_2 * x
+            s2 = s2 + c11_2 * z
+            s3 = s3 + m11_3 * x
+            s3 = s3 + c11_3 * z
+            bs[o + np.uint64(4)] = s0
+            bs[o + np.uint64(5)] = s1
+            bs[o + np.uint64(6)] = s2
+            bs[o + np.uint64(7)] = s3
 
 
-@njit(cache=True, fastmath={"contract"})
-def solve_forward(FD, y, lo, hi):  # pragma: no cover - numba
+@njit(cache=True, fastmath={"contract"}, inline="always")
+def rhs_narrow(TM, TC, segs, w1, w2, fx, bs, lo, hi):  # pragma: no cover - numba
+    """``bs = M w1 + C w2 + fx`` on the runs of ``segs`` with ``segs[:, 3] == 1`` (block-row columns 2..9).
+
+    Generated straight-line code (4 independent row sums, coefficients of a run hoisted): with
+    SLP vectorisation (see :func:`_slp_vectorize`) the 4 rows of a block become one SIMD lane each.
+    """
+    for sg in range(segs.shape[0]):
+        if segs[sg, 3] != 1:
+            continue
+        s = max(segs[sg, 0], lo)
+        e = min(segs[sg, 1], hi + 1)
+        if s >= e:
+            continue
+        t = segs[sg, 2]
+        m2_0 = TM[t, 2, 0]
+        c2_0 = TC[t, 2, 0]
+        m2_1 = TM[t, 2, 1]
+        c2_1 = TC[t, 2, 1]
+        m2_2 = TM[t, 2, 2]
+        c2_2 = TC[t, 2, 2]
+        m2_3 = TM[t, 2, 3]
+        c2_3 = TC[t, 2, 3]
+        m3_0 = TM[t, 3, 0]
+        c3_0 = TC[t, 3, 0]
+        m3_1 = TM[t, 3, 1]
+        c3_1 = TC[t, 3, 1]
+        m3_2 = TM[t, 3, 2]
+        c3_2 = TC[t, 3, 2]
+        m3_3 = TM[t, 3, 3]
+        c3_3 = TC[t, 3, 3]
+        m4_0 = TM[t, 4, 0]
+        c4_0 = TC[t, 4, 0]
+        m4_1 = TM[t, 4, 1]
+        c4_1 = TC[t, 4, 1]
+        m4_2 = TM[t, 4, 2]
+        c4_2 = TC[t, 4, 2]
+        m4_3 = TM[t, 4, 3]
+        c4_3 = TC[t, 4, 3]
+        m5_0 = TM[t, 5, 0]
+        c5_0 = TC[t, 5, 0]
+        m5_1 = TM[t, 5, 1]
+        c5_1 = TC[t, 5, 1]
+        m5_2 = TM[t, 5, 2]
+        c5_2 = TC[t, 5, 2]
+        m5_3 = TM[t, 5, 3]
+        c5_3 = TC[t, 5, 3]
+        m6_0 = TM[t, 6, 0]
+        c6_0 = TC[t, 6, 0]
+        m6_1 = TM[t, 6, 1]
+        c6_1 = TC[t, 6, 1]
+        m6_2 = TM[t, 6, 2]
+        c6_2 = TC[t, 6, 2]
+        m6_3 = TM[t, 6, 3]
+        c6_3 = TC[t, 6, 3]
+        m7_0 = TM[t, 7, 0]
+        c7_0 = TC[t, 7, 0]
+        m7_1 = TM[t, 7, 1]
+        c7_1 = TC[t, 7, 1]
+        m7_2 = TM[t, 7, 2]
+        c7_2 = TC[t, 7, 2]
+        m7_3 = TM[t, 7, 3]
+        c7_3 = TC[t, 7, 3]
+        m8_0 = TM[t, 8, 0]
+        c8_0 = TC[t, 8, 0]
+        m8_1 = TM[t, 8, 1]
+        c8_1 = TC[t, 8, 1]
+        m8_2 = TM[t, 8, 2]
+        c8_2 = TC[t, 8, 2]
+        m8_3 = TM[t, 8, 3]
+        c8_3 = TC[t, 8, 3]
+        m9_0 = TM[t, 9, 0]
+        c9_0 = TC[t, 9, 0]
+        m9_1 = TM[t, 9, 1]
+        c9_1 = TC[t, 9, 1]
+        m9_2 = TM[t, 9, 2]
+        c9_2 = TC[t, 9, 2]
+        m9_3 = TM[t, 9, 3]
+        c9_3 = TC[t, 9, 3]
+        for b in range(np.uint64(s), np.uint64(e)):
+            o = b * np.uint64(4)
+            s0 = fx[o + np.uint64(4)]
+            s1 = fx[o + np.uint64(5)]
+            s2 = fx[o + np.uint64(6)]
+            s3 = fx[o + np.uint64(7)]
+            x = w1[o + np.uint64(2)]
+            z = w2[o + np.uint64(2)]
+            s0 = s0 + m2_0 * x
+            s0 = s0 + c2_0 * z
+            s1 = s1 + m2_1 * x
+            s1 = s1 + c2_1 * z
+            s2 = s2 + m2_2 * x
+            s2 = s2 + c2_2 * z
+            s3 = s3 + m2_3 * x
+            s3 = s3 + c2_3 * z
+            x = w1[o + np.uint64(3)]
+            z = w2[o + np.uint64(3)]
+            s0 = s0 + m3_0 * x
+            s0 = s0 + c3_0 * z
+            s1 = s1 + m3_1 * x
+            s1 = s1 + c3_1 * z
+            s2 = s2 + m3_2 * x
+            s2 = s2 + c3_2 * z
+            s3 = s3 + m3_3 * x
+            s3 = s3 + c3_3 * z
+            x = w1[o + np.uint64(4)]
+            z = w2[o + np.uint64(4)]
+            s0 = s0 + m4_0 * x
+            s0 = s0 + c4_0 * z
+            s1 = s1 + m4_1 * x
+            s1 = s1 + c4_1 * z
+            s2 = s2 + m4_2 * x
+            s2 = s2 + c4_2 * z
+            s3 = s3 + m4_3 * x
+            s3 = s3 + c4_3 * z
+            x = w1[o + np.uint64(5)]
+            z = w2[o + np.uint64(5)]
+            s0 = s0 + m5_0 * x
+            s0 = s0 + c5_0 * z
+            s1 = s1 + m5_1 * x
+            s1 = s1 + c5_1 * z
+            s2 = s2 + m5_2 * x
+            s2 = s2 + c5_2 * z
+            s3 = s3 + m5_3 * x
+            s3 = s3 + c5_3 * z
+            x = w1[o + np.uint64(6)]
+            z = w2[o + np.uint64(6)]
+            s0 = s0 + m6_0 * x
+            s0 = s0 + c6_0 * z
+            s1 = s1 + m6_1 * x
+            s1 = s1 + c6_1 * z
+            s2 = s2 + m6_2 * x
+            s2 = s2 + c6_2 * z
+            s3 = s3 + m6_3 * x
+            s3 = s3 + c6_3 * z
+            x = w1[o + np.uint64(7)]
+            z = w2[o + np.uint64(7)]
+            s0 = s0 + m7_0 * x
+            s0 = s0 + c7_0 * z
+            s1 = s1 + m7_1 * x
+            s1 = s1 + c7_1 * z
+            s2 = s2 + m7_2 * x
+            s2 = s2 + c7_2 * z
+            s3 = s3 + m7_3 * x
+            s3 = s3 + c7_3 * z
+            x = w1[o + np.uint64(8)]
+            z = w2[o + np.uint64(8)]
+            s0 = s0 + m8_0 * x
+            s0 = s0 + c8_0 * z
+            s1 = s1 + m8_1 * x
+            s1 = s1 + c8_1 * z
+            s2 = s2 + m8_2 * x
+            s2 = s2 + c8_2 * z
+            s3 = s3 + m8_3 * x
+            s3 = s3 + c8_3 * z
+            x = w1[o + np.uint64(9)]
+            z = w2[o + np.uint64(9)]
+            s0 = s0 + m9_0 * x
+            s0 = s0 + c9_0 * z
+            s1 = s1 + m9_1 * x
+            s1 = s1 + c9_1 * z
+            s2 = s2 + m9_2 * x
+            s2 = s2 + c9_2 * z
+            s3 = s3 + m9_3 * x
+            s3 = s3 + c9_3 * z
+            bs[o + np.uint64(4)] = s0
+            bs[o + np.uint64(5)] = s1
+            bs[o + np.uint64(6)] = s2
+            bs[o + np.uint64(7)] = s3
+
+
+@njit(cache=True, fastmath={"contract"}, inline="always")
+def sweep_forward(FD, narrow, src, y, lo, hi, cont):  # pragma: no cover - numba
+    """Forward sweep ``y_b = Dinv_b src_b − E_b y_{b−1}`` on blocks lo..hi (ghost-padded vectors).
+
+    ``cont``: continue from the stored ``y_{lo−1}`` (else it is zero). Blocks with
+    ``narrow[b] & 1`` have E_b[:, 0:2] = 0 exactly (two embankment rail nodes): those terms are
+    skipped, which leaves every sum bit for bit unchanged. ``src`` may be ``y``.
+    """
     p0 = 0.0
     p1 = 0.0
     p2 = 0.0
     p3 = 0.0
+    if cont:
+        p0 = y[4 * lo]
+        p1 = y[4 * lo + 1]
+        p2 = y[4 * lo + 2]
+        p3 = y[4 * lo + 3]
     for b in range(lo, hi + 1):
         o = 4 * b + 4
-        p0, p1, p2, p3 = _fwd_block(FD, b, y[o], y[o + 1], y[o + 2], y[o + 3], p0, p1, p2, p3)
-        y[o] = p0
-        y[o + 1] = p1
-        y[o + 2] = p2
-        y[o + 3] = p3
+        s0 = src[o]
+        s1 = src[o + 1]
+        s2 = src[o + 2]
+        s3 = src[o + 3]
+        c0 = FD[b, 0, 0, 0] * s0
+        c1 = FD[b, 0, 1, 0] * s0 + FD[b, 0, 1, 1] * s1
+        c2 = FD[b, 0, 2, 0] * s0 + FD[b, 0, 2, 1] * s1 + FD[b, 0, 2, 2] * s2
+        c3 = FD[b, 0, 3, 0] * s0 + FD[b, 0, 3, 1] * s1 + FD[b, 0, 3, 2] * s2 + FD[b, 0, 3, 3] * s3
+        if narrow[b] & 1:
+            q0 = (c0 - FD[b, 1, 0, 2] * p2) - FD[b, 1, 0, 3] * p3
+            q1 = (c1 - FD[b, 1, 1, 2] * p2) - FD[b, 1, 1, 3] * p3
+            q2 = (c2 - FD[b, 1, 2, 2] * p2) - FD[b, 1, 2, 3] * p3
+            q3 = (c3 - FD[b, 1, 3, 2] * p2) - FD[b, 1, 3, 3] * p3
+        else:
+            q0 = ((c0 - FD[b, 1, 0, 0] * p0) - FD[b, 1, 0, 1] * p1) - (
+                FD[b, 1, 0, 2] * p2 + FD[b, 1, 0, 3] * p3
+            )
+            q1 = ((c1 - FD[b, 1, 1, 0] * p0) - FD[b, 1, 1, 1] * p1) - (
+                FD[b, 1, 1, 2] * p2 + FD[b, 1, 1, 3] * p3
+            )
+            q2 = ((c2 - FD[b, 1, 2, 0] * p0) - FD[b, 1, 2, 1] * p1) - (
+                FD[b, 1, 2, 2] * p2 + FD[b, 1, 2, 3] * p3
+            )
+            q3 = ((c3 - FD[b, 1, 3, 0] * p0) - FD[b, 1, 3, 1] * p1) - (
+                FD[b, 1, 3, 2] * p2 + FD[b, 1, 3, 3] * p3
+            )
+        y[o] = q0
+        y[o + 1] = q1
+        y[o + 2] = q2
+        y[o + 3] = q3
+        p0 = q0
+        p1 = q1
+        p2 = q2
+        p3 = q3
 
 
-@njit(cache=True, fastmath={"contract"})
-def solve_backward(FD, y, lo, hi):  # pragma: no cover - numba
+@njit(cache=True, fastmath={"contract"}, inline="always")
+def sweep_backward(FD, narrow, y, x, lo, hi):  # pragma: no cover - numba
+    """Backward sweep ``x_b = Dinv_bᵀ y_b − F_b x_{b+1}`` from block hi down to lo (x_{hi+1} = 0).
+
+    Blocks with ``narrow[b] & 2`` have F_b[:, 2:4] = 0 exactly (skipped, bit for bit the same sums).
+    ``x`` may be ``y``; only blocks lo..hi of ``x`` are written.
+    """
     p0 = 0.0
     p1 = 0.0
     p2 = 0.0
     p3 = 0.0
     for b in range(hi, lo - 1, -1):
         o = 4 * b + 4
-        p0, p1, p2, p3 = _bwd_block(FD, b, y[o], y[o + 1], y[o + 2], y[o + 3], p0, p1, p2, p3)
-        y[o] = p0
-        y[o + 1] = p1
-        y[o + 2] = p2
-        y[o + 3] = p3
+        y0 = y[o]
+        y1 = y[o + 1]
+        y2 = y[o + 2]
+        y3 = y[o + 3]
+        c0 = FD[b, 0, 0, 0] * y0 + FD[b, 0, 1, 0] * y1 + FD[b, 0, 2, 0] * y2 + FD[b, 0, 3, 0] * y3
+        c1 = FD[b, 0, 1, 1] * y1 + FD[b, 0, 2, 1] * y2 + FD[b, 0, 3, 1] * y3
+        c2 = FD[b, 0, 2, 2] * y2 + FD[b, 0, 3, 2] * y3
+        c3 = FD[b, 0, 3, 3] * y3
+        if narrow[b] & 2:
+            q0 = (c0 - FD[b, 2, 0, 0] * p0) - FD[b, 2, 0, 1] * p1
+            q1 = (c1 - FD[b, 2, 1, 0] * p0) - FD[b, 2, 1, 1] * p1
+            q2 = (c2 - FD[b, 2, 2, 0] * p0) - FD[b, 2, 2, 1] * p1
+            q3 = (c3 - FD[b, 2, 3, 0] * p0) - FD[b, 2, 3, 1] * p1
+        else:
+            q0 = ((c0 - FD[b, 2, 0, 0] * p0) - FD[b, 2, 0, 1] * p1) - (
+                FD[b, 2, 0, 2] * p2 + FD[b, 2, 0, 3] * p3
+            )
+            q1 = ((c1 - FD[b, 2, 1, 0] * p0) - FD[b, 2, 1, 1] * p1) - (
+                FD[b, 2, 1, 2] * p2 + FD[b, 2, 1, 3] * p3
+            )
+            q2 = ((c2 - FD[b, 2, 2, 0] * p0) - FD[b, 2, 2, 1] * p1) - (
+                FD[b, 2, 2, 2] * p2 + FD[b, 2, 2, 3] * p3
+            )
+            q3 = ((c3 - FD[b, 2, 3, 0] * p0) - FD[b, 2, 3, 1] * p1) - (
+                FD[b, 2, 3, 2] * p2 + FD[b, 2, 3, 3] * p3
+            )
+        x[o] = q0
+        x[o + 1] = q1
+        x[o + 2] = q2
+        x[o + 3] = q3
+        p0 = q0
+        p1 = q1
+        p2 = q2
+        p3 = q3
 
 
-@njit(cache=True, fastmath={"contract"})
-def backward_update(FD, y, u, v, a, w1, w2, coef, lo, hi):  # pragma: no cover - numba
-    """Backward sweep ``u₊ = L⁻ᵀ y`` fused with the Newmark update of (u, v, a) and the next step's
-    ``w1 = a0 u + a2 v + a3 a``, ``w2 = a1 u + a4 v + a5 a`` of each block."""
+@njit(cache=True, fastmath={"contract"}, inline="always")
+def sweep_backward_update(FD, narrow, y, u, v, a, w1, w2, coef, lo, hi):  # pragma: no cover - numba
+    """:func:`sweep_backward` of ``y`` fused with the Newmark update of (u, v, a) and the next
+    step's ``w1 = a0 u + a2 v + a3 a``, ``w2 = a1 u + a4 v + a5 a`` of each block."""
     a0, a1, a2, a3, a4, a5, a6, a7 = coef[0], coef[1], coef[2], coef[3], coef[4], coef[5], coef[6], coef[7]
     p0 = 0.0
     p1 = 0.0
@@ -612,181 +878,91 @@ def backward_update(FD, y, u, v, a, w1, w2, coef, lo, hi):  # pragma: no cover -
     p3 = 0.0
     for b in range(hi, lo - 1, -1):
         o = 4 * b + 4
-        p0, p1, p2, p3 = _bwd_block(FD, b, y[o], y[o + 1], y[o + 2], y[o + 3], p0, p1, p2, p3)
-        for i in range(4):
-            x = p0 if i == 0 else (p1 if i == 1 else (p2 if i == 2 else p3))
-            q = o + i
-            an = a0 * (x - u[q]) - a2 * v[q] - a3 * a[q]
-            vn = v[q] + a6 * a[q] + a7 * an
-            u[q] = x
-            v[q] = vn
-            a[q] = an
-            w1[q] = a0 * x + a2 * vn + a3 * an
-            w2[q] = a1 * x + a4 * vn + a5 * an
+        y0 = y[o]
+        y1 = y[o + 1]
+        y2 = y[o + 2]
+        y3 = y[o + 3]
+        c0 = FD[b, 0, 0, 0] * y0 + FD[b, 0, 1, 0] * y1 + FD[b, 0, 2, 0] * y2 + FD[b, 0, 3, 0] * y3
+        c1 = FD[b, 0, 1, 1] * y1 + FD[b, 0, 2, 1] * y2 + FD[b, 0, 3, 1] * y3
+        c2 = FD[b, 0, 2, 2] * y2 + FD[b, 0, 3, 2] * y3
+        c3 = FD[b, 0, 3, 3] * y3
+        if narrow[b] & 2:
+            q0 = (c0 - FD[b, 2, 0, 0] * p0) - FD[b, 2, 0, 1] * p1
+            q1 = (c1 - FD[b, 2, 1, 0] * p0) - FD[b, 2, 1, 1] * p1
+            q2 = (c2 - FD[b, 2, 2, 0] * p0) - FD[b, 2, 2, 1] * p1
+            q3 = (c3 - FD[b, 2, 3, 0] * p0) - FD[b, 2, 3, 1] * p1
+        else:
+            q0 = ((c0 - FD[b, 2, 0, 0] * p0) - FD[b, 2, 0, 1] * p1) - (
+                FD[b, 2, 0, 2] * p2 + FD[b, 2, 0, 3] * p3
+            )
+            q1 = ((c1 - FD[b, 2, 1, 0] * p0) - FD[b, 2, 1, 1] * p1) - (
+                FD[b, 2, 1, 2] * p2 + FD[b, 2, 1, 3] * p3
+            )
+            q2 = ((c2 - FD[b, 2, 2, 0] * p0) - FD[b, 2, 2, 1] * p1) - (
+                FD[b, 2, 2, 2] * p2 + FD[b, 2, 2, 3] * p3
+            )
+            q3 = ((c3 - FD[b, 2, 3, 0] * p0) - FD[b, 2, 3, 1] * p1) - (
+                FD[b, 2, 3, 2] * p2 + FD[b, 2, 3, 3] * p3
+            )
+        p0 = q0
+        p1 = q1
+        p2 = q2
+        p3 = q3
+        an0 = a0 * (q0 - u[o]) - a2 * v[o] - a3 * a[o]
+        an1 = a0 * (q1 - u[o + 1]) - a2 * v[o + 1] - a3 * a[o + 1]
+        an2 = a0 * (q2 - u[o + 2]) - a2 * v[o + 2] - a3 * a[o + 2]
+        an3 = a0 * (q3 - u[o + 3]) - a2 * v[o + 3] - a3 * a[o + 3]
+        vn0 = v[o] + a6 * a[o] + a7 * an0
+        vn1 = v[o + 1] + a6 * a[o + 1] + a7 * an1
+        vn2 = v[o + 2] + a6 * a[o + 2] + a7 * an2
+        vn3 = v[o + 3] + a6 * a[o + 3] + a7 * an3
+        u[o] = q0
+        u[o + 1] = q1
+        u[o + 2] = q2
+        u[o + 3] = q3
+        v[o] = vn0
+        v[o + 1] = vn1
+        v[o + 2] = vn2
+        v[o + 3] = vn3
+        a[o] = an0
+        a[o + 1] = an1
+        a[o + 2] = an2
+        a[o + 3] = an3
+        w1[o] = a0 * q0 + a2 * vn0 + a3 * an0
+        w1[o + 1] = a0 * q1 + a2 * vn1 + a3 * an1
+        w1[o + 2] = a0 * q2 + a2 * vn2 + a3 * an2
+        w1[o + 3] = a0 * q3 + a2 * vn3 + a3 * an3
+        w2[o] = a1 * q0 + a4 * vn0 + a5 * an0
+        w2[o + 1] = a1 * q1 + a4 * vn1 + a5 * an1
+        w2[o + 2] = a1 * q2 + a4 * vn2 + a5 * an2
+        w2[o + 3] = a1 * q3 + a4 * vn3 + a5 * an3
 
 
-@njit(cache=True)
-def fast_symv2(RM, RC, w1, w2, out, lo, hi):  # pragma: no cover - numba
-    """out_b = Σ_k RM[b,k,:] w1[4b + k] + RC[b,k,:] w2[4b + k], k < 12 (blocks b−1, b, b+1), on lo..hi.
+@contextmanager
+def _slp_vectorize():
+    """Compile the kernels called inside with LLVM's SLP vectoriser on (numba's default is off).
 
-    Ghost-padded vectors (block b at 4(b+1)); values outside lo..hi are used as stored.
+    The generated straight-line block code (:func:`rhs_full`, :func:`rhs_narrow`) then runs as
+    4-lane SIMD. SLP vectorisation does not reassociate floating-point operations. Only
+    compilation reads the flag: later calls (or calls served from numba's on-disk cache) just
+    toggle it. The kernels called by :func:`passage_kernel` are inlined at numba level
+    (``inline="always"``): as separate functions, a freshly compiled kernel and the same kernel
+    loaded from the on-disk cache differed in the last bits with SLP on (the JIT process calls the
+    callees' own copies, the cached object its re-optimised inlined copies), which would break
+    bit-for-bit reproducibility across processes (e.g. SubprocVecEnv workers vs the parent).
     """
-    for b in range(lo, hi + 1):
-        o = 4 * b
-        s0 = 0.0
-        s1 = 0.0
-        s2 = 0.0
-        s3 = 0.0
-        for k in range(12):
-            x1 = w1[o + k]
-            x2 = w2[o + k]
-            s0 += RM[b, k, 0] * x1 + RC[b, k, 0] * x2
-            s1 += RM[b, k, 1] * x1 + RC[b, k, 1] * x2
-            s2 += RM[b, k, 2] * x1 + RC[b, k, 2] * x2
-            s3 += RM[b, k, 3] * x1 + RC[b, k, 3] * x2
-        out[o + 4] = s0
-        out[o + 5] = s1
-        out[o + 6] = s2
-        out[o + 7] = s3
-
-
-def fast_factor_arrays(Dinv: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """FD (nb, 3, 4, 4) = [Dinv_b, E_b = Dinv_b B_b, F_b = Dinv_bᵀ B_{b+1}ᵀ] for :func:`fast_solve`."""
-    FD = np.zeros((Dinv.shape[0], 3, 4, 4))
-    FD[:, 0] = np.tril(Dinv)
-    FD[1:, 1] = np.einsum("bij,bjk->bik", Dinv[1:], B[1:])
-    FD[:-1, 2] = np.einsum("bji,bkj->bik", Dinv[:-1], B[1:])
-    return FD
-
-
-def block_types(RM: np.ndarray, RC: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Unique (M, C) block rows: (TM (n_types, 12, 4), TC, btype (nb,)) with RM[b] = TM[btype[b]]."""
-    keys: dict[bytes, int] = {}
-    btype = np.empty(RM.shape[0], dtype=np.int64)
-    reps = []
-    for b in range(RM.shape[0]):
-        k = RM[b].tobytes() + RC[b].tobytes()
-        if k not in keys:
-            keys[k] = len(reps)
-            reps.append(b)
-        btype[b] = keys[k]
-    return np.ascontiguousarray(RM[reps]), np.ascontiguousarray(RC[reps]), btype
-
-
-def row_blocks(Dg: np.ndarray, Lo: np.ndarray) -> np.ndarray:
-    """(nb, 12, 4) transposed block rows [A_b,b−1 | A_bb | A_b,b+1] of a block-tridiagonal symmetric A."""
-    nb = Dg.shape[0]
-    R = np.zeros((nb, 4, 12))
-    R[1:, :, 0:4] = Lo[1:]
-    R[:, :, 4:8] = Dg
-    R[:-1, :, 8:12] = np.transpose(Lo[1:], (0, 2, 1))
-    return np.ascontiguousarray(np.transpose(R, (0, 2, 1)))
-
-
-@njit(cache=True)
-def _chol_solve_small(W, idx, m, g, out):  # pragma: no cover - numba
-    """Solve W[idx,idx] x = g[idx] (SPD, m = len) by dense Cholesky; x into out[idx]."""
-    Lm = np.zeros((m, m))
-    for i in range(m):
-        for j in range(i + 1):
-            s = W[idx[i], idx[j]]
-            for k in range(j):
-                s -= Lm[i, k] * Lm[j, k]
-            if i == j:
-                if not s > 0.0:
-                    return False
-                Lm[i, i] = math.sqrt(s)
-            else:
-                Lm[i, j] = s / Lm[j, j]
-    y = np.empty(m)
-    for i in range(m):
-        s = g[idx[i]]
-        for k in range(i):
-            s -= Lm[i, k] * y[k]
-        y[i] = s / Lm[i, i]
-    for i in range(m - 1, -1, -1):
-        s = y[i]
-        for k in range(i + 1, m):
-            s -= Lm[k, i] * y[k]
-        y[i] = s / Lm[i, i]
-    for i in range(m):
-        out[idx[i]] = y[i]
-    return True
-
-
-@njit(cache=True)
-def solve_contact(W, Wc, g0, active, contact_loss, F):  # pragma: no cover - numba
-    """Contact forces F (n_c) with W = G + H + I/k_H and Wc = G + H.
-
-    Without contact loss: W F = g0. With contact loss: the complementarity F ≥ 0, δ = g0 − Wc F,
-    F = k_H max(δ, 0) (equivalently W_SS F_S = g0_S on the contact set S, δ ≤ 0 off it), by block
-    pivoting from ``active`` (updated in place); PGS fallback. Returns the number of iterations
-    (negative on failure).
-    """
-    n = g0.shape[0]
-    idx = np.empty(n, dtype=np.int64)
-    if not contact_loss:
-        for i in range(n):
-            idx[i] = i
-            active[i] = True
-        if not _chol_solve_small(W, idx, n, g0, F):
-            return -1
-        return 1
-    for it in range(1, 60):
-        m = 0
-        for i in range(n):
-            F[i] = 0.0
-            if active[i]:
-                idx[m] = i
-                m += 1
-        if m > 0:
-            if not _chol_solve_small(W, idx, m, g0, F):
-                return -1
-        changed = False
-        for i in range(n):
-            if active[i]:
-                if F[i] < 0.0:
-                    active[i] = False
-                    changed = True
-            else:
-                d = g0[i]
-                for k in range(n):
-                    d -= Wc[i, k] * F[k]
-                if d > 0.0:
-                    active[i] = True
-                    changed = True
-        if not changed:
-            return it
-    # fallback: projected Gauss-Seidel (converges for SPD W)
-    for i in range(n):
-        F[i] = max(F[i], 0.0)
-    for sweep in range(100000):
-        dmax = 0.0
-        fmax = 1e-300
-        for i in range(n):
-            s = g0[i]
-            for k in range(n):
-                if k != i:
-                    s -= W[i, k] * F[k]
-            fn = s / W[i, i]
-            if fn < 0.0:
-                fn = 0.0
-            dd = abs(fn - F[i])
-            if dd > dmax:
-                dmax = dd
-            F[i] = fn
-            if fn > fmax:
-                fmax = fn
-        if dmax <= 1e-15 * fmax:
-            for i in range(n):
-                active[i] = F[i] > 0.0
-            return 1000 + sweep
-    return -2
+    old = numba.config.SLP_VECTORIZE
+    numba.config.SLP_VECTORIZE = 1
+    try:
+        yield
+    finally:
+        numba.config.SLP_VECTORIZE = old
 
 
 @njit(cache=True, fastmath={"contract"})
 def passage_kernel(
     FD,
+    narrow,
     TM,
     TC,
     segs,
@@ -858,6 +1034,7 @@ def passage_kernel(
     w2 = np.zeros(ns)
     bs = np.zeros(ns)
     un = np.zeros(ns)
+    u0 = np.zeros(ns)
     fx = np.zeros(ns)
     wv_hi = -1
     bv = np.empty(nd)
@@ -940,7 +1117,9 @@ def passage_kernel(
                 if cidx[j] < 0 and onr[j]:
                     for p in range(4):
                         fx[rail_pos[2 * ew[j] + p]] -= pres[j] * Nw[j, p]
-            fused_rhs_forward(FD, TM, TC, segs, w1, w2, fx, bs, un, blo, bhi)
+            rhs_full(TM, TC, segs, w1, w2, fx, bs, blo, bhi)
+            rhs_narrow(TM, TC, segs, w1, w2, fx, bs, blo, bhi)
+            sweep_forward(FD, narrow, bs, un, blo, bhi, False)
             for j in range(nw):
                 if cidx[j] < 0 and onr[j]:
                     for p in range(4):
@@ -958,8 +1137,15 @@ def passage_kernel(
                     for m in range(nd):
                         s += Avinv[k, i, m] * bv[m]
                     v0[k, i] = s
-            # ---- 2. contact-free structure response ----
-            solve_backward(FD, un, blo, bhi)
+            # ---- 2. contact-free structure response, only where the contact problem reads it ----
+            # (blocks from the rearmost wheel in contact up: the backward sweep from bhi down to
+            # there gives exactly the values of the full solve)
+            rear = bhi + 1
+            for j in range(nw):
+                if cidx[j] >= 0 and onr[j]:
+                    rear = min(rear, node_block[ew[j]])
+            if rear <= bhi:
+                sweep_backward(FD, narrow, un, u0, rear, bhi)
             # ---- 3. contact problem ----
             for c in range(nc):
                 j = wheel_of_c[c]
@@ -967,7 +1153,7 @@ def passage_kernel(
                 if onr[j]:
                     b0 = 2 * ew[j]
                     for p in range(4):
-                        s += Nw[j, p] * un[rail_pos[b0 + p]]
+                        s += Nw[j, p] * u0[rail_pos[b0 + p]]
                 g0[c] = s
             for c in range(nc):
                 j = wheel_of_c[c]
@@ -1005,8 +1191,11 @@ def passage_kernel(
                     b0 = 2 * ew[j]
                     for p in range(4):
                         bs[rail_pos[b0 + p]] -= f * Nw[j, p]
-            solve_forward(FD, bs, blo, bhi)
-            backward_update(FD, bs, u, v, a, w1, w2, coef, blo, bhi)
+            # u = A⁻¹(b − Nᵀ F): the forward sweep of b − Nᵀ F equals that of b (kept in un) before
+            # the rearmost contact block, so it restarts there; then the backward sweep and update.
+            if rear <= bhi:
+                sweep_forward(FD, narrow, bs, un, rear, bhi, True)
+            sweep_backward_update(FD, narrow, un, u, v, a, w1, w2, coef, blo, bhi)
             for c in range(nc):
                 k = c_veh[c]
                 for i in range(nd):
@@ -1093,7 +1282,7 @@ class StaticModel:
     TM: np.ndarray  # (n_types, 12, 4) unique transposed block rows of M
     TC: np.ndarray  # (n_types, 12, 4) of C
     btype: np.ndarray  # (n_blocks,) block-row type
-    segs: np.ndarray  # (n_runs, 3) runs (first block, end block, type) of equal block-row type
+    segs: np.ndarray  # (n_runs, 4) runs (first block, end block, type, narrow) of equal block-row type
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -1109,7 +1298,8 @@ class Assembled:
     Ginv: np.ndarray  # (n_rail_dof, 2w+1) band of the block of A⁻¹ on the rail DOFs
     Avinv: np.ndarray  # (n_veh, nd, nd) inverse of each vehicle's effective matrix
     Hc: np.ndarray  # (n_c, n_c) train compliance at the contact wheelsets
-    FD: np.ndarray  # (n_blocks, 3, 4, 4) factor arrays of fast_solve
+    FD: np.ndarray  # (n_blocks, 3, 4, 4) factor arrays [Dinv_b, E_b, F_b] of the sweeps
+    narrow: np.ndarray  # (n_blocks,) int64: bit 0 E_b[:, :2] = 0, bit 1 F_b[:, 2:] = 0 (exact zeros)
 
     @property
     def structure(self) -> Structure:
@@ -1175,7 +1365,9 @@ def static_model(model: ModelConfig) -> StaticModel:
         cut = np.flatnonzero(np.diff(btype)) + 1
         seg_start = np.concatenate([[0], cut])
         seg_end = np.concatenate([cut, [len(btype)]])
-        segs = np.stack([seg_start, seg_end, btype[seg_start]], axis=1).astype(np.int64)
+        edge = [0, 1, 10, 11]  # block-row columns of the outer nodes of blocks b−1 and b+1
+        kind = np.array([int(not (np.any(TM[t][edge]) or np.any(TC[t][edge]))) for t in btype[seg_start]])
+        segs = np.stack([seg_start, seg_end, btype[seg_start], kind], axis=1).astype(np.int64)
         return StaticModel(
             TM=TM,
             TC=TC,
@@ -1230,6 +1422,7 @@ def assembled(model: ModelConfig, dt: float) -> Assembled:
         Av = sm.Kv + a0 * sm.Mv + a1 * sm.Cv
         Avinv = np.linalg.inv(Av) if sm.veh_nd else np.zeros_like(Av)
         nc = len(sm.c_veh)
+        FD = fast_factor_arrays(Dinv, B)
         Hc = np.zeros((nc, nc))
         for c in range(nc):
             for d in range(nc):
@@ -1245,10 +1438,18 @@ def assembled(model: ModelConfig, dt: float) -> Assembled:
             Ginv=Ginv,
             Avinv=np.ascontiguousarray(Avinv),
             Hc=Hc,
-            FD=fast_factor_arrays(Dinv, B),
+            FD=FD,
+            narrow=_narrow_flags(FD),
         )
 
     return _cached(_DYN_CACHE, (model, float(dt)), build)
+
+
+def _narrow_flags(FD: np.ndarray) -> np.ndarray:
+    """Per block: 1 if E_b[:, 0:2] == 0 and 2 if F_b[:, 2:4] == 0 exactly (two embankment rail nodes)."""
+    e = ~np.any(FD[:, 1, :, 0:2], axis=(1, 2))
+    f = ~np.any(FD[:, 2, :, 2:4], axis=(1, 2))
+    return (e.astype(np.int64) | (2 * f.astype(np.int64))).astype(np.int64)
 
 
 def _band(G: np.ndarray, model: ModelConfig) -> np.ndarray:
@@ -1423,8 +1624,9 @@ def run_passage(
     limit_F = LIMIT_F_FACTOR * max(1.0, float(np.max(np.abs(tr.static_wheel_loads))))
     pos = sm.layout.pos
     margin = float(asm.model.solver.window_margin) if window else -1.0
-    status, step = passage_kernel(
+    kargs = (
         asm.FD,
+        asm.narrow,
         sm.TM,
         sm.TC,
         sm.segs,
@@ -1474,6 +1676,8 @@ def run_passage(
         LIMIT_U,
         limit_F,
     )
+    with _slp_vectorize():
+        status, step = passage_kernel(*kargs)
     if status == 1:
         raise DivergenceError(
             "TRBI time integration diverged: non-finite or absurd state",

@@ -1,0 +1,87 @@
+"""Speed-tuned kernel paths (H6): parity with the sparse baseline on models with both block kinds.
+
+The fast kernel treats blocks of two embankment rail nodes ("narrow": structurally zero columns
+skipped) and bridge blocks (full 4 × 4) by separate code paths, runs the first backward sweep only
+down to the rearmost wheel in contact and restarts the second forward sweep there. These tests
+check that each path is exercised and that the result equals ``method="reference"`` (the sparse
+re-assemble-and-solve Newmark baseline) to rounding, over the embankment, the abutment and the
+bridge, with and without loss of contact.
+"""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from tbi_env.physics import api, solver
+from tbi_env.physics.irregularity import generate
+from tbi_env.physics.reference import reference_passage
+
+FIELDS = (
+    "bridge_displacement",
+    "bridge_acceleration",
+    "rail_acceleration",
+    "rail_bridge_displacement",
+    "contact_force",
+    "separation",
+    "carbody_acceleration",
+)
+
+
+def _rel(a, b):
+    return float(np.max(np.abs(a - b)) / max(np.max(np.abs(b)), 1e-300))
+
+
+def _reduced_paper():
+    """The paper model cut to 2 vehicles on 2 × 40 m spans (same element, bed, vehicle, dt)."""
+    m = api.load_model("paper")
+    bridge = dataclasses.replace(m.bridge, spans=(m.bridge.spans[0], m.bridge.spans[1]))
+    return dataclasses.replace(
+        m, name="paper-reduced", bridge=bridge, train=dataclasses.replace(m.train, n_vehicles=2)
+    )
+
+
+@pytest.mark.parametrize("name", ["small", "reduced"])
+def test_block_kinds__both_paths_present(name):
+    model = api.load_model("small") if name == "small" else _reduced_paper()
+    asm = solver.assembled(model, 0.001)
+    kinds = asm.sm.segs[:, 3]
+    assert np.any(kinds == 1) and np.any(kinds == 0)  # narrow (embankment) and full (bridge) runs
+    assert np.any(asm.narrow & 1) and np.any(asm.narrow & 2) and np.any(asm.narrow == 0)
+    # the skipped entries really are zero: E_b[:, :2] and F_b[:, 2:] of flagged blocks
+    fd = asm.FD
+    assert not np.any(fd[(asm.narrow & 1) == 1][:, 1, :, :2])
+    assert not np.any(fd[(asm.narrow & 2) == 2][:, 2, :, 2:])
+
+
+@pytest.mark.parametrize(
+    ("speed_kmh", "band", "contact_loss"),
+    [(300.0, (1.0, 30.0), True), (380.0, (0.3, 30.0), True), (300.0, (1.0, 30.0), False)],
+)
+def test_parity__reduced_paper_model_against_sparse_baseline(speed_kmh, band, contact_loss):
+    """Front wheelset from 20 m before the bridge onto span 2 (embankment, abutment, bridge blocks)."""
+    model = _reduced_paper()
+    dt = 0.001
+    speed = speed_kmh / 3.6
+    x0w, n = api.passage_geometry(model, speed, dt)
+    n = min(n, int(np.ceil(65.0 / (speed * dt))))  # front wheelset 20 m before the bridge -> on span 2
+    rng = np.random.default_rng(5)
+    x_lo = float(x0w.min()) - 1.0
+    prof = generate(
+        "german-high",
+        length=float(x0w.max() + speed * n * dt) + 1.0 - x_lo,
+        dx=0.02,
+        band=band,
+        rng=rng,
+        x0=x_lo,
+    )
+    r = prof(x0w[None, :] + speed * (np.arange(n + 1) * dt)[:, None]) * 2.0  # rough: wheels jump at 380 km/h
+    asm = solver.assembled(model, dt)
+    fast = solver.run_passage(asm, speed=speed, x0w=x0w, n_steps=n, r=r, contact_loss=contact_loss)
+    ref = reference_passage(model, dt=dt, speed=speed, x0w=x0w, n_steps=n, r=r, contact_loss=contact_loss)
+    assert float(x0w.max() + speed * n * dt) > model.bridge.spans[0].length  # reached span 2
+    for f in FIELDS:
+        tol = 1e-7 if f == "carbody_acceleration" else 1e-8
+        assert _rel(getattr(fast, f), getattr(ref, f)) < tol, f
+    if contact_loss and speed_kmh > 350:
+        assert np.any(fast.contact_force == 0.0)  # the flight (contact-set) path is exercised
