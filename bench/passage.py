@@ -1,6 +1,7 @@
 """Benchmark: one paper passage (5 SKS cars, 6 x 40 m spans, 300 km/h, band 0.1-30 m) on one core.
 
-Times the fast kernel (``tbi_env.simulate``) at dt = 1 ms and at the default dt, against the
+Times the fast kernel (``tbi_env.simulate``) at dt = 1 ms, at 5e-4 s (the env's step, fast kernel
+only) and at the default dt, against the
 straightforward sparse re-assemble-and-solve Newmark baseline (``tbi_env.physics.reference``) in
 the same run, and prints JSON: seconds per passage (best of ``--repeat`` after a warm-up that
 also fills the (model, dt) cache), steps, the speed ratio, the parity of the two (max relative
@@ -77,7 +78,7 @@ def main() -> int:
     fast(0.001)  # compile + assemble + factorise (cached afterwards)
     out["first_call_s"] = time.perf_counter() - t0
     rows = {}
-    for label, dt in (("dt_1ms", 0.001), ("dt_default", api.DEFAULT_DT)):
+    for label, dt in (("dt_1ms", 0.001), ("dt_5e-4", 5e-4), ("dt_default", api.DEFAULT_DT)):
         fast(dt)
         wall, cpu, res = _time(lambda dt=dt: fast(dt), args.repeat)
         rows[label] = {
@@ -89,6 +90,7 @@ def main() -> int:
             "res": res,
         }
     out["peak_rss_mb_fast"] = _rss_mb()
+    rows["dt_5e-4"].pop("res")  # the env's step: fast kernel only, no baseline run
     # kernel only (no profile generation / setup), dt = 1 ms
 
     asm = solver.assembled(model, 0.001)
