@@ -2,8 +2,8 @@
 
 Every policy is run on the same fixed scenarios (common random numbers), one episode each, with the env's
 default arguments (full paper model unless ``--model small``). The threshold rule grinds the 0.1-1 m band when
-``obs[0] * (v / 300 km/h)**2 >= --grind-threshold`` (default 5.09), tamps the 1-5 m band when
-``obs[1] * (v / 300 km/h)**2 >= --tamp-threshold`` (default 0.874), both fitted on train scenarios 0-29, and
+``obs[0] * (v / 300 km/h)**2 >= --grind-threshold`` (default 22.74), tamps the 1-5 m band when
+``obs[1] * (v / 300 km/h)**2 >= --tamp-threshold`` (default 0.833), both fitted on train scenarios 0-29, and
 leaves everything else; see docs/environment.md, "Reward trade-off".
 
     python bench/env_tradeoff.py                       # validation 0..29 on the paper model (~2-5 min)
@@ -31,8 +31,8 @@ def main() -> None:
     ap.add_argument("--model", default="paper")
     ap.add_argument("--split", default="validation")
     ap.add_argument("--n", type=int, default=30, help="scenarios 0..n-1 of the split")
-    ap.add_argument("--grind-threshold", type=float, default=5.09)
-    ap.add_argument("--tamp-threshold", type=float, default=0.874)
+    ap.add_argument("--grind-threshold", type=float, default=22.74)
+    ap.add_argument("--tamp-threshold", type=float, default=0.833)
     args = ap.parse_args()
 
     env = gym.make("tbi_env/TrackMaintenance-v0", model=args.model).unwrapped

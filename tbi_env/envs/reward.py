@@ -28,12 +28,13 @@ r"""Reward of the track-maintenance environment: maintenance cost vs ride comfor
   interval's traffic, so the response penalties price a year of exposure against a one-off maintenance
   cost: being at the comfort limit costs as much as 100 kEUR, full unloading 40 kEUR, a 1 mm wheel jump
   another 100 kEUR. With these values neither doing nothing nor treating every band is the best policy over
-  the scenario distribution (docs/environment.md, "Reward trade-off"). The car-body term is the small one:
-  on this bridge the peak car-body acceleration stays at 0.15-0.6 m/s², far below 1.3 m/s².
+  the scenario distribution (docs/environment.md, "Reward trade-off"). The car-body term is usually the
+  smaller one: on this bridge the peak car-body acceleration is 0.15-0.6 m/s² on most sections and reaches
+  the 1.3 m/s² limit only on the worst ones.
 * **Solver failure** (divergence, non-finite results): ``reward_comfort = 0`` and
-  ``reward_safety = -divergence_penalty`` (default 25, worse than every physical outcome: the safety term
-  is at most 14 and the comfort term about 2 in the scenario distribution); the cost term is kept (Grid2Op:
-  failure is data, the episode ends with the reason in info).
+  ``reward_safety = -divergence_penalty`` (default 25, worse than the physical outcomes: the safety term
+  is at most 14 and the comfort term reached about 11 in the scenario distribution); the cost term is kept
+  (Grid2Op: failure is data, the episode ends with the reason in info).
 
 The total is the python sum of the three terms in this order, so ``reward == sum(terms.values())`` exactly.
 """

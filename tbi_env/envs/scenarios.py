@@ -38,12 +38,21 @@ LogNormal(log(quality_median), quality_sigma)`` (default median 0.5 = the mainte
 since the band was last treated ``age_k ~ Uniform(0, age_max_years)``, growth rate ``b_k = b_nominal_k *
 LogNormal(0, growth_rate_sigma)`` (:mod:`tbi_env.envs.deterioration`), and the amplitude factor relative to
 the nominal spectrum ``c_k = q_k * exp(b_k * age_k)``. The log-normal is the natural law for a positive
-multiplicative factor; the defaults give a median factor of about 0.74 with a 5-95 % range of about
-0.42-1.8, i.e. from tracks clearly better than the German low-interference spectrum (``c = 1``) to tracks
-worse than the German high-interference one (``c ~= 1.64``, the square root of the ratio of their ``A``
-coefficients). For scale: the D1 (3-25 m) standard deviation of the nominal spectrum is about 1.1 mm, inside
-the EN 13848-5 alert-limit range of 1.0-1.5 mm for 230-300 km/h (physics.md §4.2, [M]), so ``c ~ 2`` is a
-track well past its intervention level. """
+multiplicative factor. The defaults represent **a network of sections at inspection time, from as-new to well
+beyond the intervention level**, the population on which maintenance decisions are actually taken: over the
+1-30 m bands the amplitude factor has a median of about 1.1 and a 5-95 % range of about 0.43-3.7 (60 % of
+the scenarios have at least one 1-30 m band above 2); the 0.1-1 m band, which grows fastest (corrugation
+regrowth "over months to years", physics.md §5), has a median of about 1.6, a 95 % quantile of about 9 and
+13 % of the scenarios above 5; the 30-150 m bands grow slowest (median 0.72, 95 % 1.6). For scale: the D1
+(3-25 m) standard deviation of the nominal spectrum (``c = 1``) is about 1.1 mm, inside the EN 13848-5
+alert-limit range of 1.0-1.5 mm for 230-300 km/h, and the intervention level is roughly 1.3-2 times the
+alert level (physics.md §4.2, [M] values), so ``c ~ 2-4`` is a section past intervention. The German
+high-interference spectrum corresponds to ``c ~= 1.64`` (the square root of the ratio of the ``A``
+coefficients).
+
+Version history of the scenario sets: 1 (quality_sigma 0.25, age_max_years 5; median c about 0.74),
+2 (current: quality_sigma 0.35, age_max_years 8, the mixed-condition network above).
+"""
 
 from __future__ import annotations
 
@@ -53,7 +62,7 @@ from typing import Any
 
 import numpy as np
 
-SCENARIO_SET_VERSION = 1
+SCENARIO_SET_VERSION = 2
 """Version of the scenario sets; part of every scenario's seed."""
 
 SCENARIO_TAG = 0x74626965  # "tbie" in ASCII: keeps these seeds apart from any other use of SeedSequence
@@ -125,15 +134,15 @@ class ScenarioGenerator:
         Median post-maintenance amplitude factor ``q`` relative to the nominal spectrum [1], > 0. Default 0.5
         (= the maintenance quality floor ``floor_fraction``: a freshly treated band is as-new track).
     quality_sigma : float
-        Standard deviation of ``log q`` [1], >= 0. Default 0.25.
+        Standard deviation of ``log q`` [1], >= 0. Default 0.35.
     age_max_years : float
-        Upper end of the uniform time since a band was last treated [yr], >= 0. Default 5.
+        Upper end of the uniform time since a band was last treated [yr], >= 0. Default 8.
     """
 
     speed_range_kmh: tuple[float, float] = (200.0, 400.0)
     quality_median: float = 0.5
-    quality_sigma: float = 0.25
-    age_max_years: float = 5.0
+    quality_sigma: float = 0.35
+    age_max_years: float = 8.0
 
     def __post_init__(self) -> None:
         rng = tuple(float(v) for v in self.speed_range_kmh)

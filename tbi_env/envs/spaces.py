@@ -80,7 +80,7 @@ class ObservationCodec:
     ==========================  =========================  ===========  =====================================
     index                       name                       unit         scaling (observation value)
     ==========================  =========================  ===========  =====================================
-    0 .. n-1                    ``band_rms_<band>``        mm           RMS / nominal RMS of that band, in [0, 10]
+    0 .. n-1                    ``band_rms_<band>``        mm           RMS / nominal RMS of that band, in [0, 25]
     n                           ``speed``                  km/h         v / 400 km/h, in [0, 1.5]
     n+1 .. 2n (sequential)      ``years_since_<band>``     yr           years / 10 yr, in [0, 5]
     2n+1 (sequential)           ``passages_left``          1            remaining passages / passages, in [0, 1]
@@ -96,7 +96,7 @@ class ObservationCodec:
     sequential: bool
     passages: int
 
-    RMS_MAX = 10.0
+    RMS_MAX = 25.0
     SPEED_SCALE_KMH = 400.0
     SPEED_MAX = 1.5
     AGE_SCALE_YEARS = 10.0

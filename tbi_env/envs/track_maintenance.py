@@ -73,8 +73,8 @@ class TrackMaintenanceEnv(gym.Env):
     longer). `env.unwrapped.resolved_wavelength_min_m()` and `info["resolved_wavelength_min_m"]` give
     `lambda_c`.
 
-    The model follows Y. Zhang et al., "Vibration of Train-Rail-Bridge Interaction Considering Rail
-    Irregularity with Arbitrary Wavelength", Int. J. Engineering 28(4), 2015 (the paper); the
+    The model follows *Vibration of Train-Rail-Bridge Interaction Considering Rail Irregularity with
+    Arbitrary Wavelength*, Int. J. Engineering 28(4), 2015, doi 10.5829/idosi.ije.2015.28.04a.04 (the paper); the
     irregularity is the German high-speed spectrum (low interference) of its Eq. (1) over 0.1-150 m.
 
     ## Action Space
@@ -104,7 +104,7 @@ class TrackMaintenanceEnv(gym.Env):
 
     | index | name | unit | scaling (obs = ...) | bounds |
     |---|---|---|---|---|
-    | 0 .. n-1 | `band_rms_<lmin>-<lmax>m` | mm | band RMS / nominal band RMS | [0, 10] |
+    | 0 .. n-1 | `band_rms_<lmin>-<lmax>m` | mm | band RMS / nominal band RMS | [0, 25] |
     | n | `speed` | km/h | speed / 400 km/h | [0, 1.5] |
     | n+1 .. 2n (only if passages > 1) | `years_since_<lmin>-<lmax>m` | yr | years since the band was last treated / 10 yr | [0, 5] |
     | 2n+1 (only if passages > 1) | `passages_left` | 1 | passages still to run / passages | [0, 1] |
@@ -157,13 +157,15 @@ class TrackMaintenanceEnv(gym.Env):
     scenario, and every policy can be evaluated on exactly the same passages. A scenario fixes:
 
     - the train speed, uniform on `speed_range_kmh` (default 200-400 km/h, the paper's range);
-    - the track condition per band: post-maintenance quality `q ~ LogNormal(log 0.5, 0.25)` (median = the
-      as-new floor of the maintenance model), years since the band was last treated `age ~ U(0, 5)`, growth
-      rate `b = b_nominal * LogNormal(0, 0.3)` (b_nominal 0.3 /yr below 1 m, 0.2 /yr for 1-25 m, 0.12 /yr for
-      25-70 m, 0.08 /yr beyond), and amplitude factor `c = q * exp(b * age)` relative to the nominal spectrum
-      (median about 0.74, 5-95 % about 0.42-1.8; the German high-interference spectrum corresponds to c =
-      1.64, and the nominal D1 standard deviation of about 1.1 mm is inside the EN 13848-5 alert range for
-      230-300 km/h);
+    - the track condition per band, for a network of sections at inspection time from as-new to well beyond
+      the intervention level: post-maintenance quality `q ~ LogNormal(log 0.5, 0.35)` (median = the as-new
+      floor of the maintenance model), years since the band was last treated `age ~ U(0, 8)`, growth rate
+      `b = b_nominal * LogNormal(0, 0.3)` (b_nominal 0.3 /yr below 1 m, 0.2 /yr for 1-25 m, 0.12 /yr for
+      25-70 m, 0.08 /yr beyond), and amplitude factor `c = q * exp(b * age)` relative to the nominal spectrum:
+      1-30 m bands median about 1.1, 5-95 % about 0.43-3.7; 0.1-1 m (corrugation, fastest growth) median 1.6,
+      95 % about 9; 30-150 m median 0.72. `c = 1` is alert-level track (nominal D1 standard deviation about
+      1.1 mm, EN 13848-5 alert range 1.0-1.5 mm at 230-300 km/h), the intervention level is roughly 1.3-2x
+      the alert level (physics.md §4.2), the German high-interference spectrum is `c = 1.64`;
     - a fresh irregularity sample of the nominal spectrum over the full band (random phases on a long
       periodic grid, `tbi_env.irregularity.sample_spectrum`) covering the whole wheel path, with the
       band amplitudes multiplied by `c`;
@@ -216,7 +218,7 @@ class TrackMaintenanceEnv(gym.Env):
 
     ## Version History
 
-    - v0: initial release (scenario-set version 1).
+    - v0: initial release (scenario-set version 2).
     """
 
     metadata = {"render_modes": ["rgb_array", "ansi"], "render_fps": 4}

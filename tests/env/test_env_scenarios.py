@@ -67,13 +67,16 @@ def test_split_sizes__and_index_validation(make_small):
 
 
 def test_condition_distribution__documented_quantiles():
-    """Median about 0.74 and a 5-95 % range of about 0.42-1.8 (the docstring's numbers)."""
+    """1-30 m bands: median about 1.1, 5-95 % about 0.43-3.7; 0.1-1 m: median 1.6, 95 % about 9 (docstring)."""
     from tbi_env.envs import DeteriorationModel, ScenarioGenerator
     from tbi_env.envs.track_maintenance import DEFAULT_BANDS
 
     gen, det = ScenarioGenerator(), DeteriorationModel()
     rates = det.nominal_rates(DEFAULT_BANDS)
     rng = np.random.default_rng(0)
-    c = np.concatenate([gen.draw_condition(rng, rates, det.growth_rate_sigma).factors for _ in range(4000)])
-    q = np.quantile(c, [0.05, 0.5, 0.95])
-    assert 0.37 < q[0] < 0.47 and 0.68 < q[1] < 0.80 and 1.65 < q[2] < 1.95, q
+    c = np.array([gen.draw_condition(rng, rates, det.growth_rate_sigma).factors for _ in range(4000)])
+    q = np.quantile(c[:, 1:5], [0.05, 0.5, 0.95])
+    assert 0.38 < q[0] < 0.48 and 1.0 < q[1] < 1.2 and 3.3 < q[2] < 4.2, q
+    q0 = np.quantile(c[:, 0], [0.5, 0.95])
+    assert 1.4 < q0[0] < 1.75 and 8.0 < q0[1] < 11.0 and 0.10 < np.mean(c[:, 0] > 5) < 0.17, q0
+    assert 0.55 < np.mean((c[:, 1:5] > 2).any(axis=1)) < 0.65
