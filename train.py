@@ -55,8 +55,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help='JSON dict merged over the file\'s env_kwargs, e.g. \'{"model": "small"}\'')
     p.add_argument("--eval-freq", type=int, default=None,
                    help="steps between evaluations on the validation scenarios (default: total / 5; 0 = off)")
-    p.add_argument("--eval-episodes", type=int, default=20, help="number of fixed validation scenarios (0 .. n-1)")
+    p.add_argument("--eval-episodes", type=int, default=20,
+                   help="number of fixed validation scenarios (0 .. n-1), spread over n-envs eval processes")
     p.add_argument("--save-freq", type=int, default=None, help="steps between checkpoints (default: total / 5)")
+    p.add_argument("--leave-prior", type=float, default=0.8,
+                   help="initial probability of 'leave' per band (policy starts near do-nothing; 0 = SB3's uniform "
+                        "start); not used with --resume")
     p.add_argument("--vec-env", choices=("subproc", "dummy"), default="subproc",
                    help="SubprocVecEnv (one process per env) or DummyVecEnv (in-process)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -73,6 +77,8 @@ def _check_args(args):
         v = getattr(args, name)
         if v is not None and v < 0:
             raise ValueError(f"--{name.replace('_', '-')} must be >= 0, got {v}")
+    if not (args.leave_prior == 0 or 0 < args.leave_prior < 1):
+        raise ValueError(f"--leave-prior must be 0 (off) or in (0, 1), got {args.leave_prior}")
     if args.eval_episodes < 1:
         raise ValueError(f"--eval-episodes must be >= 1, got {args.eval_episodes}")
     if args.resume is not None and not args.resume.is_file():
@@ -110,6 +116,19 @@ def _yaml_safe(obj):
     return str(obj)
 
 
+def _vecnormalize_next_to(model_path: Path) -> Path | None:
+    """The VecNormalize statistics saved with a model: ``<prefix>_vecnormalize_<n>_steps.pkl`` next to a
+    ``<prefix>_<n>_steps.zip`` checkpoint (SB3 CheckpointCallback), or ``vecnormalize.pkl`` next to a final model."""
+    import re
+
+    m = re.fullmatch(r"(.*)_(\d+)_steps", model_path.stem)
+    cands = []
+    if m:
+        cands.append(model_path.parent / f"{m.group(1)}_vecnormalize_{m.group(2)}_steps.pkl")
+    cands.append(model_path.parent / "vecnormalize.pkl")
+    return next((c for c in cands if c.is_file()), None)
+
+
 def train(args) -> Path:
     """Run the training described by parsed ``args``; return the path of the final model."""
     _check_args(args)
@@ -141,14 +160,13 @@ def train(args) -> Path:
                           info_keywords=info_keywords, subproc=args.vec_env == "subproc")
     eval_env = None
     if eval_freq > 0:
-        eval_env = H.make_eval_vec_env(range(args.eval_episodes), env_kwargs=env_kwargs,
-                                       monitor_dir=out / "monitor", info_keywords=info_keywords)
+        n_eval_envs = n_envs if args.eval_episodes % n_envs == 0 else 1
+        eval_env = H.make_eval_vec_env(range(args.eval_episodes), env_kwargs=env_kwargs, n_envs=n_eval_envs,
+                                       monitor_dir=out / "monitor", info_keywords=info_keywords,
+                                       subproc=args.vec_env == "subproc")
     try:
         if norm:
-            vn_path = None
-            if args.resume is not None:
-                cands = sorted(args.resume.parent.glob(args.resume.stem.replace("_steps", "") + "*vecnormalize*.pkl"))
-                vn_path = cands[-1] if cands else None
+            vn_path = None if args.resume is None else _vecnormalize_next_to(args.resume)
             if vn_path is not None:
                 venv = VecNormalize.load(str(vn_path), venv)
             else:
@@ -165,6 +183,8 @@ def train(args) -> Path:
             model = PPO(zoo.get("policy", "MlpPolicy"), venv, seed=args.seed, device="cpu",
                         tensorboard_log=str(out / "tb"), policy_kwargs=zoo.get("policy_kwargs"),
                         verbose=args.verbose, **ppo_kwargs)
+            if args.leave_prior > 0:
+                H.set_leave_prior(model, args.leave_prior)
         remaining = total - int(model.num_timesteps)
         callbacks = [H.InfoTermsCallback(info_keywords)]
         if save_freq > 0:
@@ -194,6 +214,7 @@ def train(args) -> Path:
             "num_timesteps": int(model.num_timesteps),
             "n_envs": n_envs,
             "seed": args.seed,
+            "leave_prior": None if args.resume is not None else args.leave_prior,
             "vec_env": args.vec_env,
             "eval": {"split": "validation", "scenarios": list(range(args.eval_episodes)), "freq_steps": eval_freq},
             "save_freq_steps": save_freq,

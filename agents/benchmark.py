@@ -56,8 +56,8 @@ __all__ = [
 ]
 
 DEFAULT_POLICIES = ("do-nothing", "treat-everything", "random", "threshold", "threshold-tuned", "oracle")
-DEFAULT_N_SCENARIOS = 40
-DEFAULT_GRID_SCENARIOS = 24
+DEFAULT_N_SCENARIOS = 50
+DEFAULT_GRID_SCENARIOS = 16
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -276,8 +276,10 @@ def _cache_key(env_kwargs: Mapping[str, Any]) -> str:
 
     from tbi_env.envs import scenarios as sc
 
+    from agents.oracle import ORACLE_VERSION
+
     blob = json.dumps({"env_kwargs": dict(env_kwargs), "scenario_set": sc.SCENARIO_SET_VERSION,
-                       "source": env_fingerprint()}, sort_keys=True)
+                       "source": env_fingerprint(), "oracle": ORACLE_VERSION}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:12]
 
 
@@ -374,7 +376,9 @@ def oracle_statistics(oracle, split: str, scenarios: Sequence[int]) -> dict[str,
         "full_solves_mean": float(np.mean([r.n_full_solves for r in rows])),
         "full_solves_max": int(max(r.n_full_solves for r in rows)),
         "scenarios_with_contact_losing_candidates": int(sum(r.n_contact_lost > 0 for r in rows)),
-        "superposition_error_max": float(np.nanmax([r.superposition_error for r in rows])) if any(np.isfinite(r.superposition_error) for r in rows) else float("nan"),
+        "n_chosen_keeps_contact": int(sum(r.chosen_keeps_contact for r in rows)),
+        "superposition_error_max": float(max((r.superposition_error for r in rows if r.chosen_keeps_contact
+                                               and math.isfinite(r.superposition_error)), default=float("nan"))),
         "n_fallback": int(sum(r.n_linear_solves == 0 for r in rows)),
         "wall_time_s_mean": float(np.mean([r.wall_time_s for r in rows])),
     }
@@ -421,7 +425,8 @@ def run_benchmark(
         o = info["oracle"]
         log(f"oracle: proven optimal on {o['n_proven']}/{o['n']} scenarios over {o['n_candidates']} actions each; "
             f"{o['linear_solves_per_scenario']:.0f} linear + {o['full_solves_mean']:.1f} full solves per scenario "
-            f"(mean); superposition error of the chosen action's reward <= {o['superposition_error_max']:.1e}")
+            f"(mean); superposition error of the chosen action's reward <= {o['superposition_error_max']:.1e} "
+            f"where it keeps contact ({o['n_chosen_keeps_contact']}/{o['n']} scenarios)")
     write_csv(records, out / "episodes.csv")
     (out / "table.md").write_text(table + "\n")
     if plot:

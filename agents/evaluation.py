@@ -297,7 +297,7 @@ def evaluate_policies(
         for name, pol in policies.items()
         for i in range(0, len(scenarios), chunk)
     ]
-    bar = _bar(len(tasks) * chunk, progress)
+    bar = _bar(sum(len(t[1]) for t in tasks), progress)
     results: list[list[EpisodeRecord]] = [None] * len(tasks)  # type: ignore[list-item]
     if int(n_workers) == 1:
         env = make_eval_env(env_kwargs)

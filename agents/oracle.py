@@ -19,12 +19,15 @@ hours per scenario. The oracle uses the **linearity of the contact-preserving sy
    has ``F > 0`` everywhere on the bridge, it *is* the nonlinear solution; if it has ``F <= 0`` somewhere,
    the nonlinear solution loses contact (otherwise it would equal the linear one). So the *contact lost*
    flag of the superposition is exact; only the peaks of such candidates are not. For those the reward
-   has a proven upper bound — contact lost means ``F = 0`` somewhere, an unloading ratio of exactly 1, and the
-   comfort term is at most 0 (the reward decreases with the car body acceleration) — and the oracle runs
-   **full nonlinear solves** (``contact_loss=True``) of the contact-losing candidates whose bound beats the
-   best candidate so far, best bound first, until no remaining bound can win. The result is then *proven*
-   optimal over all ``3**n`` actions (``proven=True``); if the cap ``max_full_solves`` is hit it is the best
-   found (``proven=False``).
+   has a proven upper bound — contact lost means ``F = 0`` somewhere (an unloading ratio of exactly 1), a
+   lift >= 0, and a comfort term <= 0 (the reward does not increase with car body acceleration, unloading
+   or lift) — and the oracle runs **full nonlinear solves** (``contact_loss=True``) of the contact-losing
+   candidates whose bound beats the best candidate so far, most promising first (ordered by an estimate:
+   the linear peaks and a lift of about the linear solution's tension over the Hertz stiffness), until no
+   remaining bound can win. The result is then *proven* optimal over all ``3**n`` actions
+   (``proven=True``); if the cap ``max_full_solves`` is hit first it is the best found (``proven=False``,
+   reported by the benchmark) — this happens when most actions lose contact, because the wheel-jump
+   penalty grows with the lift height, which only a full solve gives, so the bound is loose there.
 4. **Verification.** The chosen action is re-solved with the full nonlinear solver on exactly the profile
    ``env.step`` passes to the solver (``passage_profile(action)``), and the superposition error (linear
    prediction vs full solve) of its reward is recorded. The benchmark then
@@ -48,6 +51,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+ORACLE_VERSION = 2
+"""Version of the oracle's search (part of the benchmark's cache key)."""
 
 __all__ = [
     "BandResponses",
@@ -296,7 +302,8 @@ class OracleResult:
     predicted_reward : float
         Its reward predicted by superposition (exact when contact is kept).
     superposition_error : float
-        ``|predicted_reward - reward|`` of the chosen action [-] (0 up to rounding when contact is kept).
+        ``|predicted_reward - reward|`` of the chosen action [-] (0 up to rounding when contact is kept;
+        meaningless when the chosen action loses contact, see ``chosen_keeps_contact``).
     proven : bool
         True when the action is proven best over all ``3**n`` actions (see the module docstring).
     n_candidates, n_linear_solves, n_full_solves : int
@@ -317,6 +324,7 @@ class OracleResult:
     n_contact_lost: int
     wall_time_s: float
     runner_up: dict | None = None
+    chosen_keeps_contact: bool = True  # the chosen action keeps every wheel in contact (superposition exact)
 
     def to_json(self) -> dict:
         d = dataclasses.asdict(self)
@@ -405,18 +413,28 @@ def oracle_search(env, *, max_full_solves: int = 64, log=None) -> OracleResult:
     n_a = actions.shape[0]
     template = dict(br.histories["base_summary"])
 
-    def reward_of(cb, ur, lost, a):
+    def reward_of(cb, ur, lost, a, sep):
         s = dict(template)
-        s.update(carbody_acceleration_max=float(cb), unloading_ratio_max=float(ur), contact_lost=bool(lost))
+        s.update(carbody_acceleration_max=float(cb), unloading_ratio_max=float(ur), contact_lost=bool(lost),
+                 separation_max=float(sep))
         return float(u.reward_from_summary(s, a)[0])
 
     lost = scr["contact_lost"]
-    lin = np.array([reward_of(scr["carbody_acceleration_max"][i], scr["unloading_ratio_max"][i], lost[i], actions[i])
-                    for i in range(n_a)])
-    # proven upper bound for contact-losing candidates: unloading ratio exactly 1, no car body acceleration
+    # kept contact: exact. Lost contact: an estimate for the search order only — unloading ratio 1 and a lift of
+    # about the linear solution's tension over the Hertz stiffness (-min(F/P0) * P0 / k_H)
+    import tbi_env
+
+    k_h = float(tbi_env.load_model(_passage_kwargs(env)["model"]).contact.hertz_stiffness)
+    lift = np.maximum(0.0, -scr["load_ratio_min"]) * float(np.mean(br.static_on)) / k_h  # (n_a,) [m]
+    lin = np.array([
+        reward_of(scr["carbody_acceleration_max"][i], 1.0 if lost[i] else scr["unloading_ratio_max"][i], lost[i],
+                  actions[i], lift[i] if lost[i] else -1e-6)
+        for i in range(n_a)])
+    # proven upper bound for contact-losing candidates: unloading ratio exactly 1, no car body acceleration and
+    # the smallest possible lift (0); valid for a reward that does not increase with any of the three
     ub = lin.copy()
     for i in np.flatnonzero(lost):
-        ub[i] = reward_of(0.0, 1.0, True, actions[i])
+        ub[i] = reward_of(0.0, 1.0, True, actions[i], 0.0)
 
     def profile_of(a):  # exactly the profile env.step passes to the solver
         return _passage_profile(u, a)
@@ -447,6 +465,7 @@ def oracle_search(env, *, max_full_solves: int = 64, log=None) -> OracleResult:
         n_contact_lost=int(lost.sum()),
         wall_time_s=time.perf_counter() - t0,
         runner_up=runner,
+        chosen_keeps_contact=not bool(lost[best_i]),
     )
 
 
@@ -456,7 +475,8 @@ def select_best(lin, lost, upper_bound, full_reward, *, max_full_solves: int = 6
     Parameters
     ----------
     lin : (n_a,) array
-        Superposed (linear) reward of every candidate; exact where ``lost`` is False.
+        Superposed (linear) reward of every candidate; exact where ``lost`` is False, an estimate (search
+        order only) where it is True.
     lost : (n_a,) bool array
         Candidates whose superposed response loses contact (their true reward needs a full solve).
     upper_bound : (n_a,) array
@@ -483,10 +503,14 @@ def select_best(lin, lost, upper_bound, full_reward, *, max_full_solves: int = 6
     full: dict[int, float] = {}
     proven = True
     cand = np.flatnonzero(lost & (ub > best_r))
-    cand = cand[np.lexsort((-lin[cand], -ub[cand]))]  # best bound first, then best linear prediction
-    for i in cand:
-        if ub[i] <= best_r:
+    cand = cand[np.argsort(-lin[cand], kind="stable")]  # most promising first (by the estimate)
+    # the largest bound among the candidates not yet solved, for the stopping rule
+    rest_ub = np.maximum.accumulate(ub[cand][::-1])[::-1] if cand.size else cand
+    for j, i in enumerate(cand):
+        if rest_ub[j] <= best_r:
             break
+        if ub[i] <= best_r:
+            continue
         if len(full) >= int(max_full_solves):
             proven = False
             break

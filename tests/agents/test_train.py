@@ -27,6 +27,7 @@ def tiny_hyperparams(tmp_path, fast_env_kwargs):
     path.write_text(yaml.safe_dump({"tbi_env/TrackMaintenance-v0": {
         "n_envs": 1, "n_timesteps": 16, "policy": "MlpPolicy", "n_steps": 8, "batch_size": 8, "n_epochs": 2,
         "learning_rate": "lin_1e-3", "policy_kwargs": "dict(net_arch=[16])", "env_kwargs": fast_env_kwargs,
+        "normalize": "{'norm_obs': False, 'norm_reward': True}",
         "monitor_kwargs": {"info_keywords": ["reward_cost", "reward_safety", "contact_lost"]},
     }}))
     return path
@@ -85,6 +86,8 @@ def test_train_save_load_same_actions_and_resume(train_mod, tiny_hyperparams, tm
     assert list((out / "tb").rglob("events.out.tfevents.*"))
     ckpts = sorted((out / "checkpoints").glob("ppo_*_steps.zip"))
     assert [p.name for p in ckpts] == ["ppo_16_steps.zip", "ppo_8_steps.zip"]
+    assert (out / "checkpoints" / "ppo_vecnormalize_8_steps.pkl").is_file() and (out / "vecnormalize.pkl").is_file()
+    assert train_mod._vecnormalize_next_to(out / "checkpoints" / "ppo_8_steps.zip").name == "ppo_vecnormalize_8_steps.pkl"
 
     # save -> load -> the same deterministic actions
     model = PPO.load(str(final), device="cpu")
@@ -114,3 +117,25 @@ def test_train_save_load_same_actions_and_resume(train_mod, tiny_hyperparams, tm
     ck = PPO.load(str(out / "checkpoints" / "ppo_8_steps.zip"), device="cpu")
     assert ck.num_timesteps == 8
     assert sorted(p.name for p in (out2 / "checkpoints").glob("ppo_*_steps.zip")) == ["ppo_16_steps.zip", "ppo_24_steps.zip"]
+
+
+def test_leave_prior__initial_policy_is_near_do_nothing(fast_env_kwargs):
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from agents.evaluation import make_eval_env
+    from agents.ppo import set_leave_prior
+
+    venv = DummyVecEnv([lambda: make_eval_env(fast_env_kwargs)])
+    model = PPO("MlpPolicy", venv, n_steps=8, batch_size=8, seed=0, device="cpu")
+    set_leave_prior(model, 0.9)
+    obs = np.stack([make_eval_env(fast_env_kwargs).reset(options={"scenario": k})[0] for k in range(4)])
+    dist = model.policy.get_distribution(torch.as_tensor(obs))
+    probs = torch.stack([d.probs for d in dist.distribution], dim=1).detach().numpy()  # (4, n_bands, 3)
+    np.testing.assert_allclose(probs, np.broadcast_to([0.9, 0.05, 0.05], probs.shape), atol=0.03)
+    a, _ = model.predict(obs, deterministic=True)
+    assert np.all(a == 0)
+    with pytest.raises(ValueError, match="p_leave"):
+        set_leave_prior(model, 1.0)
+    venv.close()
