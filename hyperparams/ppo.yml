@@ -3,13 +3,13 @@
 #
 # The default episode is a single passage (a contextual bandit: observe the track, choose grind/tamp per
 # band, get the reward), so gamma and gae_lambda only matter with passages > 1. Budget: the defaults train in
-# about 10 minutes on 2 CPU cores (n_envs = 2 SubprocVecEnv workers, one solver each, ~4-5 passages/s).
-# Sample efficiency matters more than anything else at ~2 000 passages: short rollouts (128 passages),
+# about 10 minutes on 2 CPU cores (n_envs = 2 SubprocVecEnv workers, one solver each, ~5-6 passages/s).
+# Sample efficiency matters more than anything else at ~3 500 passages: short rollouts (128 passages),
 # many epochs over each, a large but annealed learning rate, no entropy bonus. train.py also starts the
 # policy near do-nothing (--leave-prior, default 0.8; docs/agents.md explains why).
 tbi_env/TrackMaintenance-v0:
   n_envs: 2
-  n_timesteps: !!float 2048
+  n_timesteps: !!float 3584
   policy: 'MlpPolicy'
   # rewards are O(-1..-10) with a wide spread (wheel jumps): normalise them for the value loss (obs are ~unit already)
   normalize: "{'norm_obs': False, 'norm_reward': True}"
