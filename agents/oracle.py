@@ -52,6 +52,8 @@ from typing import Any
 
 import numpy as np
 
+from tbi_env.physics.results import HISTORY_FIELDS as _HIST_KEYS
+
 ORACLE_VERSION = 2
 """Version of the oracle's search (part of the benchmark's cache key)."""
 
@@ -106,17 +108,6 @@ class BandResponses:
     @property
     def n_bands(self) -> int:
         return int(self.delta.shape[0])
-
-
-_HIST_KEYS = (
-    "bridge_displacement",
-    "bridge_acceleration",
-    "rail_acceleration",
-    "rail_bridge_displacement",
-    "carbody_acceleration",
-    "contact_force",
-    "separation",
-)
 
 
 def _passage_kwargs(env) -> dict[str, Any]:

@@ -11,6 +11,19 @@ from typing import Any
 
 import numpy as np
 
+HISTORY_FIELDS = (
+    "bridge_displacement",
+    "bridge_acceleration",
+    "rail_acceleration",
+    "rail_bridge_displacement",
+    "carbody_acceleration",
+    "contact_force",
+    "separation",
+)
+"""Names of the recorded response histories of a passage (arrays of shape (n_t, ·)); with
+``contact_loss=False`` they are linear in the irregularity, so they can be compared, superposed and
+re-summarised."""
+
 
 def summarize(
     *,

@@ -9,16 +9,7 @@ import pytest
 import tbi_env
 from tbi_env.physics import api, solver
 from tbi_env.physics.errors import DivergenceError, UnderResolvedWarning
-
-FIELDS = (
-    "bridge_displacement",
-    "bridge_acceleration",
-    "rail_acceleration",
-    "rail_bridge_displacement",
-    "contact_force",
-    "separation",
-    "carbody_acceleration",
-)
+from tbi_env.physics.results import HISTORY_FIELDS as FIELDS
 
 # (speed, band, seed, dt): the third case loses contact (wheel jump) on the small model
 CASES = [(300.0, None, None, 0.002), (300.0, (1.0, 30.0), 3, 0.002), (380.0, (0.5, 30.0), 2, 0.001)]

@@ -16,16 +16,7 @@ import pytest
 from tbi_env.physics import api, solver
 from tbi_env.physics.irregularity import generate
 from tbi_env.physics.reference import reference_passage
-
-FIELDS = (
-    "bridge_displacement",
-    "bridge_acceleration",
-    "rail_acceleration",
-    "rail_bridge_displacement",
-    "contact_force",
-    "separation",
-    "carbody_acceleration",
-)
+from tbi_env.physics.results import HISTORY_FIELDS as FIELDS
 
 
 def _rel(a, b):

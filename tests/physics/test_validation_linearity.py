@@ -11,19 +11,11 @@ import pytest
 
 import tbi_env
 from tbi_env.irregularity import generate, generate_bands
+from tbi_env.physics.results import HISTORY_FIELDS as KEYS
 
 # coarse steps (12 per 0.5 m wave) on purpose: linearity, not resolution, is under test here
 pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")
 
-KEYS = (
-    "bridge_displacement",
-    "bridge_acceleration",
-    "rail_acceleration",
-    "rail_bridge_displacement",
-    "carbody_acceleration",
-    "contact_force",
-    "separation",
-)
 BANDS = [(0.5, 5.0), (5.0, 20.0), (20.0, 60.0)]
 # Relative rounding tolerance (of max |response|). Measured on this case: ~1e-12 for displacements and
 # forces, 5e-11 bridge acceleration, 1.8e-10 car body acceleration (the train is integrated relative to its
