@@ -34,27 +34,20 @@ def run(out_dir: Path, opts: RunOptions, *, speed_kmh: float = 390.0, band: Band
     n_spans = disp.shape[1]
     title = f"{speed_kmh:g} km/h, {band_label(band)}"
 
-    fig, axes = new_figure(width=7.5, height=3.8)
-    ax = axes[0][0]
-    for k in range(n_spans):
-        ax.plot(t, disp[:, k] * 1e3, lw=0.9, label=f"span {k + 1}")
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("mid-span displacement [mm]")
-    ax.set_title(f"Fig. 7 — bridge mid-span vertical displacement ({title})", fontsize=9)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, ncol=3)
-    p7 = save_figure(fig, out_dir / "fig07_bridge_displacement.png")
-
-    fig, axes = new_figure(width=7.5, height=3.8)
-    ax = axes[0][0]
-    for k in range(n_spans):
-        ax.plot(t, rel[:, k] * 1e3, lw=0.9, label=f"span {k + 1}")
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("rail − bridge at mid-span [mm]")
-    ax.set_title(f"Fig. 8 — rail displacement relative to the bridge ({title})", fontsize=9)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, ncol=3)
-    p8 = save_figure(fig, out_dir / "fig08_rail_minus_bridge.png")
+    p7 = _plot_spans(
+        t,
+        disp,
+        "mid-span displacement [mm]",
+        f"Fig. 7 — bridge mid-span vertical displacement ({title})",
+        out_dir / "fig07_bridge_displacement.png",
+    )
+    p8 = _plot_spans(
+        t,
+        rel,
+        "rail − bridge at mid-span [mm]",
+        f"Fig. 8 — rail displacement relative to the bridge ({title})",
+        out_dir / "fig08_rail_minus_bridge.png",
+    )
 
     rows = [
         [
@@ -113,3 +106,17 @@ def scan(
         f"largest acceleration at {speeds[int(np.argmax(acc))]:g} km/h.\n"
     )
     return {"markdown": write_text(out_dir / "resonance_scan.md", md), "figure": p}
+
+
+def _plot_spans(t: np.ndarray, values: np.ndarray, ylabel: str, title: str, path: Path) -> Path:
+    """Draw one curve per span of ``values`` (n_steps, n_spans) [m] in mm vs time [s]; save to ``path``."""
+    fig, axes = new_figure(width=7.5, height=3.8)
+    ax = axes[0][0]
+    for k in range(values.shape[1]):
+        ax.plot(t, values[:, k] * 1e3, lw=0.9, label=f"span {k + 1}")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, ncol=3)
+    return save_figure(fig, path)
