@@ -24,7 +24,7 @@ split          code        indices           use
 ``train``      1           0 .. 2**62 - 1    random resets (the index is drawn from ``np_random``),
                                              grid searches and tuning
 ``validation`` 2           0 .. 99           model selection, the default of ``options={"scenario": k}``
-``test``       3           0 .. 199          held-out final evaluation only
+``test``       3           0 .. 1999         held-out final evaluation only
 =============  ==========  ================  ===================================================
 
 Random resets draw a *train* index from the environment's ``np_random``, so by construction they never
@@ -51,7 +51,11 @@ high-interference spectrum corresponds to ``c ~= 1.64`` (the square root of the 
 coefficients).
 
 Version history of the scenario sets: 1 (quality_sigma 0.25, age_max_years 5; median c about 0.74),
-2 (current: quality_sigma 0.35, age_max_years 8, the mixed-condition network above).
+2 (current: quality_sigma 0.35, age_max_years 8, the mixed-condition network above). The test split was
+extended from 200 to 2 000 scenarios within version 2 (the generation is unchanged, so test 0..199 are the
+same scenarios as before): scenario difficulty varies so much (do-nothing returns from 0 to about -30) that
+200 scenarios give marginal 95 % CIs of about +-0.8 on a mean return, wider than the differences between
+reasonable policies; 2 000 give about +-0.25 (``agents/benchmark.py``).
 """
 
 from __future__ import annotations
@@ -67,7 +71,7 @@ SCENARIO_SET_VERSION = 2
 
 SCENARIO_TAG = 0x74626965  # "tbie" in ASCII: keeps these seeds apart from any other use of SeedSequence
 SPLIT_CODES: dict[str, int] = {"train": 1, "validation": 2, "test": 3}
-SPLIT_SIZES: dict[str, int] = {"train": 2**62, "validation": 100, "test": 200}
+SPLIT_SIZES: dict[str, int] = {"train": 2**62, "validation": 100, "test": 2000}
 DEFAULT_SPLIT = "validation"
 
 

@@ -151,7 +151,7 @@ class TrackMaintenanceEnv(gym.Env):
     `reset(seed=None, options=None)` draws a scenario. Without options, a scenario index of the
     **train** split is drawn from `self.np_random`; `options={"scenario": k}` uses scenario `k` of the
     **validation** split (0..99) and `options={"scenario": k, "split": "train" | "validation" | "test"}`
-    any split (test 0..199; train 0..2^62-1). Scenario `(split, k)` is built from
+    any split (test 0..1999; train 0..2^62-1). Scenario `(split, k)` is built from
     `numpy.random.SeedSequence([tag, version, split code, k])` alone (`tbi_env.envs.scenarios`), so it is the
     same in every process and every env instance, random resets never produce a validation or test
     scenario, and every policy can be evaluated on exactly the same passages. A scenario fixes:

@@ -51,9 +51,11 @@ def test_splits__disjoint_and_random_resets_are_train(make_small):
 
 
 def test_split_sizes__and_index_validation(make_small):
-    assert sc.n_scenarios("validation") == 100 and sc.n_scenarios("test") == 200
+    assert sc.n_scenarios("validation") == 100 and sc.n_scenarios("test") == 2000
     env = make_small()
-    env.reset(options={"scenario": 199, "split": "test"})
+    env.reset(options={"scenario": 1999, "split": "test"})
+    with pytest.raises(ValueError, match=r"\[0, 1999\]"):
+        env.reset(options={"scenario": 2000, "split": "test"})
     with pytest.raises(ValueError, match=r"\[0, 99\]"):
         env.reset(options={"scenario": 100})
     with pytest.raises(ValueError, match="split must be one of"):
