@@ -48,15 +48,17 @@ from agents.stats import ConfidenceInterval, iqm_ci, mean_ci, paired_difference_
 __all__ = [
     "PolicySummary",
     "DEFAULT_POLICIES",
+    "format_separation",
     "format_table",
     "main",
     "plot_returns",
     "run_benchmark",
+    "separation",
     "summarize_records",
 ]
 
 DEFAULT_POLICIES = ("do-nothing", "treat-everything", "random", "threshold", "threshold-tuned", "oracle")
-DEFAULT_N_SCENARIOS = 50
+DEFAULT_N_ORACLE = 200
 DEFAULT_GRID_SCENARIOS = 16
 
 
@@ -70,6 +72,7 @@ class PolicySummary:
     iqm_return: ConfidenceInterval
     score: ConfidenceInterval | None  # normalised: do-nothing 0, oracle 100
     vs_zero: ConfidenceInterval | None  # paired mean return difference to the zero anchor (do-nothing)
+    vs_treat: ConfidenceInterval | None = None  # paired mean return difference to treat-everything
     mean_cost_eur: float
     carbody_rate: float  # fraction of passages with car body acceleration above the limit
     unloading_rate: float  # fraction of passages with unloading ratio above the limit
@@ -88,6 +91,7 @@ class PolicySummary:
             "iqm_return": ci(self.iqm_return),
             "score": ci(self.score),
             "mean_return_minus_do_nothing_paired": ci(self.vs_zero),
+            "mean_return_minus_treat_everything_paired": ci(self.vs_treat),
             "mean_maintenance_cost_eur": self.mean_cost_eur,
             "carbody_acceleration_exceedance_rate": self.carbody_rate,
             "unloading_ratio_exceedance_rate": self.unloading_rate,
@@ -132,6 +136,7 @@ def summarize_records(
     seed: int = 0,
     zero: str = "do-nothing",
     hundred: str = "oracle",
+    treat: str = "treat-everything",
     n_resamples: int = 10_000,
 ) -> list[PolicySummary]:
     """Aggregate per-episode records into one :class:`PolicySummary` per policy (in first-seen order).
@@ -153,7 +158,9 @@ def summarize_records(
     for p, d in by.items():
         rs = [d[k] for k in ref]
         n_pass = int(sum(r.n_passages for r in rs))
-        score = vs_zero = None
+        score = vs_zero = vs_treat = None
+        if treat in ret:
+            vs_treat = paired_difference_ci(ret[p], ret[treat], rng=rng, n_resamples=n_resamples)
         if zero in ret and hundred in ret:
             score = _score_ci(ret[p], ret[zero], ret[hundred], rng=rng, n_resamples=n_resamples)
         if zero in ret:
@@ -166,6 +173,7 @@ def summarize_records(
                 iqm_return=iqm_ci(ret[p], rng=rng, n_resamples=n_resamples),
                 score=score,
                 vs_zero=vs_zero,
+                vs_treat=vs_treat,
                 mean_cost_eur=float(np.mean([r.maintenance_cost_eur for r in rs])),
                 carbody_rate=sum(r.carbody_exceedances for r in rs) / n_pass,
                 unloading_rate=sum(r.unloading_exceedances for r in rs) / n_pass,
@@ -176,26 +184,64 @@ def summarize_records(
     return out
 
 
-def format_table(summaries: Sequence[PolicySummary], *, limits: Mapping[str, float] | None = None) -> str:
-    """Markdown table of the summaries."""
+def format_table(
+    summaries: Sequence[PolicySummary], *, limits: Mapping[str, float] | None = None, score: bool = True
+) -> str:
+    """Markdown table of the summaries (``score=False`` drops the normalised-score column)."""
     a_lim = "" if not limits else f" > {limits['carbody_acceleration_limit']:g} m/s²"
     u_lim = "" if not limits else f" > {limits['unloading_ratio_limit']:g}"
-    head = (
-        "| policy | mean return [95 % CI] | IQM [95 % CI] | vs do-nothing, paired [95 % CI] "
-        "| score (do-nothing 0, oracle 100) [95 % CI] "
-        f"| mean cost [EUR] | car body acc.{a_lim} | unloading ratio{u_lim} | wheel jump | n |"
-    )
-    sep = "|" + "|".join(["---"] + ["---:"] * 9) + "|"
-    rows = [head, sep]
+
+    def paired(c):
+        return "n/a" if c is None else f"{c.estimate:+.3f} [{c.low:+.3f}, {c.high:+.3f}]"
+
+    cols = ["policy", "mean return [95 % CI]", "IQM [95 % CI]", "vs do-nothing, paired [95 % CI]",
+            "vs treat-everything, paired [95 % CI]"]
+    if score:
+        cols.append("score (do-nothing 0, oracle 100) [95 % CI]")
+    cols += ["mean cost [EUR]", f"car body acc.{a_lim}", f"unloading ratio{u_lim}", "wheel jump", "n"]
+    rows = ["| " + " | ".join(cols) + " |", "|" + "|".join(["---"] + ["---:"] * (len(cols) - 1)) + "|"]
     for s in summaries:
-        score = "n/a" if s.score is None else f"{s.score.estimate:.1f} [{s.score.low:.1f}, {s.score.high:.1f}]"
-        vs = "n/a" if s.vs_zero is None else f"{s.vs_zero.estimate:+.3f} [{s.vs_zero.low:+.3f}, {s.vs_zero.high:+.3f}]"
-        rows.append(
-            f"| {s.policy} | {s.mean_return.format('.3f')} | {s.iqm_return.format('.3f')} | {vs} | {score} "
-            f"| {s.mean_cost_eur:,.0f} | {100 * s.carbody_rate:.1f} % | {100 * s.unloading_rate:.1f} % "
-            f"| {100 * s.wheel_jump_rate:.1f} % | {s.n} |"
-        )
+        cells = [s.policy, s.mean_return.format(".3f"), s.iqm_return.format(".3f"), paired(s.vs_zero),
+                 paired(s.vs_treat)]
+        if score:
+            cells.append("n/a" if s.score is None else
+                         f"{s.score.estimate:.1f} [{s.score.low:.1f}, {s.score.high:.1f}]")
+        cells += [f"{s.mean_cost_eur:,.0f}", f"{100 * s.carbody_rate:.1f} %", f"{100 * s.unloading_rate:.1f} %",
+                  f"{100 * s.wheel_jump_rate:.1f} %", f"{s.n}"]
+        rows.append("| " + " | ".join(cells) + " |")
     return "\n".join(rows)
+
+
+def separation(summaries: Sequence[PolicySummary], against: Sequence[str] = ("do-nothing", "treat-everything"),
+               policies: Sequence[str] | None = None) -> list[dict[str, Any]]:
+    """Whether each policy's marginal 95 % CI of the mean return lies entirely above that of each of
+    ``against`` (the strict criterion: no overlap, ignoring the pairing of scenarios).
+
+    Returns one dict per (policy, reference): ``gap`` is the policy's lower CI bound minus the reference's upper
+    bound (> 0: separated).
+    """
+    by = {s.policy: s for s in summaries}
+    names = [s.policy for s in summaries if s.policy not in against] if policies is None else list(policies)
+    out = []
+    for p in names:
+        for a in against:
+            if p in by and a in by:
+                gap = by[p].mean_return.low - by[a].mean_return.high
+                out.append({"policy": p, "against": a, "gap": float(gap), "separated": bool(gap > 0),
+                            "policy_ci": [by[p].mean_return.low, by[p].mean_return.high],
+                            "against_ci": [by[a].mean_return.low, by[a].mean_return.high]})
+    return out
+
+
+def format_separation(rows: Sequence[Mapping[str, Any]]) -> str:
+    """One line per (policy, reference) of :func:`separation`."""
+    lines = []
+    for r in rows:
+        verdict = "separated" if r["separated"] else "overlapping"
+        lines.append(f"- {r['policy']} vs {r['against']}: marginal 95 % CIs {verdict} "
+                     f"(lower bound {r['policy_ci'][0]:.3f} vs upper bound {r['against_ci'][1]:.3f}, "
+                     f"gap {r['gap']:+.3f})")
+    return "\n".join(lines)
 
 
 def plot_returns(records: Sequence[EpisodeRecord], summaries: Sequence[PolicySummary], path) -> Path:
@@ -274,9 +320,8 @@ def env_fingerprint() -> str:
 def _cache_key(env_kwargs: Mapping[str, Any]) -> str:
     import hashlib
 
-    from tbi_env.envs import scenarios as sc
-
     from agents.oracle import ORACLE_VERSION
+    from tbi_env.envs import scenarios as sc
 
     blob = json.dumps({"env_kwargs": dict(env_kwargs), "scenario_set": sc.SCENARIO_SET_VERSION,
                        "source": env_fingerprint(), "oracle": ORACLE_VERSION}, sort_keys=True)
@@ -357,15 +402,11 @@ def build_policies(
     return policies, info
 
 
-def oracle_statistics(oracle, split: str, scenarios: Sequence[int]) -> dict[str, Any]:
-    """Aggregate the oracle's per-scenario results (read from its result folder)."""
+def oracle_statistics(results: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """Aggregate the oracle's per-scenario search results (``OracleResult.to_json()`` dicts)."""
     from agents.oracle import OracleResult
 
-    rows = []
-    for k in scenarios:
-        hits = sorted(Path(oracle.cache_dir).glob(f"{split}_{int(k)}_v*_p0.json"))
-        if hits:
-            rows.append(OracleResult.from_json(json.loads(hits[-1].read_text())))
+    rows = [OracleResult.from_json(r) for r in results]
     if not rows:
         return {"n": 0}
     return {
@@ -384,30 +425,137 @@ def oracle_statistics(oracle, split: str, scenarios: Sequence[int]) -> dict[str,
     }
 
 
+def _oracle_results_from_dir(cache_dir, split: str, scenarios: Sequence[int]) -> dict[int, dict]:
+    out = {}
+    for k in scenarios:
+        hits = sorted(Path(cache_dir).glob(f"{split}_{int(k)}_v*_p0.json"))
+        if hits:
+            out[int(k)] = json.loads(hits[-1].read_text())
+    return out
+
+
+def _use_reference(names, want, *, env_kwargs, split, grid_scenarios, reference_dir, n_workers, log):
+    """Stored records of the reference set for the policies it validly covers; updates ``want`` in place."""
+    from agents import reference as R
+
+    info: dict[str, Any] = {"used_for": {}}
+    ref = R.load_reference(env_kwargs, split, reference_dir)
+    if ref is None:
+        info["status"] = "no reference set for these env kwargs and split"
+        return {}, info, None
+    info["path"] = str(ref.path)
+    info["generated"] = ref.meta.get("generated", {})
+    defs = R.policy_definitions(env_kwargs, grid_scenarios=grid_scenarios)
+    usable = []
+    for p in names:
+        if p not in ref.records:
+            continue
+        if ref.meta.get("policies", {}).get(p) != defs.get(p):
+            log(f"reference: the definition of {p!r} differs from the stored one; evaluating it live")
+            continue
+        usable.append(p)
+    if not usable:
+        info["status"] = "no usable policy"
+        return {}, info, ref
+    t0 = time.perf_counter()
+    among = sorted({k for p in usable for k in want[p]})
+    live = R.live_policies(ref, env_kwargs)
+    sub = R.ReferenceSet(records={p: ref.records[p] for p in usable}, meta=ref.meta, path=ref.path)
+    problems = R.spot_check(sub, live, among=among, env_kwargs=env_kwargs, n_workers=1)
+    n_checked = sum(len(R.spot_check_scenarios(sub, p, among=among)) for p in usable)
+    info["spot_check"] = {"episodes": n_checked, "problems": problems, "wall_time_s": round(time.perf_counter() - t0, 1)}
+    if problems:
+        for msg in problems[:5]:
+            log(f"reference: spot check FAILED: {msg}")
+        log("reference: the stored results do not reproduce with this code; evaluating every policy live")
+        info["status"] = "spot check failed"
+        return {}, info, ref
+    log(f"reference: {ref.path.name} (computed {info['generated'].get('utc', '?')}); spot check of "
+        f"{n_checked} stored episodes reproduced to rtol {R.RTOL:g}")
+    stored: dict[str, list[EpisodeRecord]] = {}
+    for p in usable:
+        have, missing = ref.split_records(p, want[p])
+        stored[p] = have
+        want[p] = missing
+        info["used_for"][p] = len(have)
+    info["status"] = "used"
+    return stored, info, ref
+
+
 def run_benchmark(
     *,
     policies: Sequence[str] = DEFAULT_POLICIES,
     ppo: Sequence[str] = (),
-    scenarios: Sequence[int] = range(DEFAULT_N_SCENARIOS),
+    scenarios: Sequence[int] | None = None,
+    oracle_scenarios: Sequence[int] | None = None,
     split: str = "test",
     env_kwargs: Mapping[str, Any] | None = None,
     out="runs/benchmark",
     n_workers: int = 2,
     grid_scenarios: int = DEFAULT_GRID_SCENARIOS,
     cache_dir="runs/cache",
+    reference: bool = True,
+    reference_dir=None,
     seed: int = 0,
     plot: bool = True,
     progress: bool = True,
     log=print,
 ) -> dict[str, Any]:
-    """Run the benchmark; write CSV, table, JSON and plot into ``out``; return the summary dict."""
+    """Run the benchmark; write CSV, table, JSON and plot into ``out``; return the summary dict.
+
+    Parameters
+    ----------
+    scenarios : sequence of int, optional
+        Scenarios of ``split`` for every policy but the oracle (default: the whole split, 2 000 for test).
+    oracle_scenarios : sequence of int, optional
+        Scenarios for the oracle, a subset of ``scenarios`` (default: those below ``DEFAULT_N_ORACLE`` = 200;
+        ~10 s of solves per scenario). The normalised score is computed on this subset.
+    reference : bool
+        Take the baselines' and the oracle's episodes from the committed reference set
+        (:mod:`agents.reference`) where it covers them and its spot check passes; evaluate the rest live.
+    """
+    from tbi_env.envs import scenarios as sc
+
     t0 = time.perf_counter()
-    started = _dt.datetime.now(_dt.timezone.utc)
+    started = _dt.datetime.now(_dt.UTC)
     env_kwargs = dict(env_kwargs or {})
+    scenarios = list(range(sc.n_scenarios(split))) if scenarios is None else [int(k) for k in scenarios]
+    if not scenarios:
+        raise ValueError("scenarios must not be empty")
+    if len(set(scenarios)) != len(scenarios):
+        raise ValueError("scenarios: an index appears twice")
+    for k in scenarios:
+        sc.check_scenario(split, k)
+    if oracle_scenarios is None:
+        oracle_scenarios = [k for k in scenarios if k < DEFAULT_N_ORACLE]
+    else:
+        oracle_scenarios = [int(k) for k in oracle_scenarios]
+        extra = sorted(set(oracle_scenarios) - set(scenarios))
+        if extra:
+            raise ValueError(f"oracle_scenarios must be a subset of scenarios; {extra[:5]} are not")
+    names = list(policies)
+    for n in names:
+        if n not in DEFAULT_POLICIES:
+            raise ValueError(f"unknown policy {n!r}; choose from {DEFAULT_POLICIES} (PPO models via --ppo PATH)")
+    if "oracle" in names and not oracle_scenarios:
+        log("oracle: no oracle scenario among the benchmark scenarios; the oracle is left out")
+        names.remove("oracle")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    pols, info = build_policies(policies, ppo, env_kwargs=env_kwargs, grid_scenarios=grid_scenarios,
+    want = {p: list(oracle_scenarios if p == "oracle" else scenarios) for p in names}
+    stored: dict[str, list[EpisodeRecord]] = {}
+    ref_info: dict[str, Any] = {"status": "not requested"}
+    ref = None
+    if reference:
+        stored, ref_info, ref = _use_reference(names, want, env_kwargs=env_kwargs, split=split,
+                                               grid_scenarios=grid_scenarios, reference_dir=reference_dir,
+                                               n_workers=n_workers, log=log)
+    live_names = [p for p in names if want[p]]
+    pols, info = build_policies(live_names, ppo, env_kwargs=env_kwargs, grid_scenarios=grid_scenarios,
                                 cache_dir=cache_dir, n_workers=n_workers, log=log)
+    if ref is not None and ref_info.get("status") == "used" and "threshold-tuned" in ref_info["used_for"]:
+        info.setdefault("grid_search", ref.meta.get("grid_search"))
+    ppo_names = [n for n in pols if n not in DEFAULT_POLICIES]
     env = make_eval_env(env_kwargs)
     try:
         from agents.evaluation import env_limits
@@ -415,44 +563,90 @@ def run_benchmark(
         limits = env_limits(env)
     finally:
         env.close()
-    log(f"evaluating {len(pols)} policies on {len(scenarios)} {split} scenarios with {n_workers} worker(s) ...")
-    records = evaluate_policies(pols, list(scenarios), split=split, env_kwargs=env_kwargs, n_workers=n_workers,
-                                progress=progress)
-    summaries = summarize_records(records, seed=seed)
-    table = format_table(summaries, limits=limits)
-    if "oracle" in pols:
-        info["oracle"] = oracle_statistics(pols["oracle"], split, scenarios)
-        o = info["oracle"]
-        log(f"oracle: proven optimal on {o['n_proven']}/{o['n']} scenarios over {o['n_candidates']} actions each; "
-            f"{o['linear_solves_per_scenario']:.0f} linear + {o['full_solves_mean']:.1f} full solves per scenario "
-            f"(mean); superposition error of the chosen action's reward <= {o['superposition_error_max']:.1e} "
-            f"where it keeps contact ({o['n_chosen_keeps_contact']}/{o['n']} scenarios)")
+    # one evaluation call per distinct scenario list (the oracle's subset, partly stored policies)
+    groups: dict[tuple[int, ...], dict[str, Any]] = {}
+    for p in live_names:
+        groups.setdefault(tuple(want[p]), {})[p] = pols[p]
+    if ppo_names:
+        groups.setdefault(tuple(scenarios), {}).update({n: pols[n] for n in ppo_names})
+    live_records: dict[str, list[EpisodeRecord]] = {}
+    for ks, group in groups.items():
+        log(f"evaluating {', '.join(group)} on {len(ks)} {split} scenarios with {n_workers} worker(s) ...")
+        for r in evaluate_policies(group, list(ks), split=split, env_kwargs=env_kwargs, n_workers=n_workers,
+                                   progress=progress):
+            live_records.setdefault(r.policy, []).append(r)
+    records: list[EpisodeRecord] = []
+    for p in names + ppo_names:
+        records.extend(sorted(stored.get(p, []) + live_records.get(p, []), key=lambda r: r.scenario))
+    main_recs = [r for r in records if r.policy != "oracle"]
+    oset = set(oracle_scenarios)
+    sub_recs = [r for r in records if r.scenario in oset] if "oracle" in names else []
+    summaries = summarize_records(main_recs, seed=seed) if main_recs else []
+    sub_summaries = summarize_records(sub_recs, seed=seed) if sub_recs else []
+    sep = separation(summaries, policies=[s.policy for s in summaries if s.policy not in
+                                          ("do-nothing", "treat-everything")])
+    parts = []
+    if summaries:
+        parts.append(f"All {len(scenarios)} {split} scenarios:\n\n" + format_table(summaries, limits=limits,
+                                                                                   score=False))
+    if sub_summaries:
+        parts.append(f"Oracle subset ({_ranges_text(oracle_scenarios)}, {len(oracle_scenarios)} scenarios; "
+                     "every policy on the same scenarios):\n\n" + format_table(sub_summaries, limits=limits))
+    if sep:
+        parts.append("Marginal 95 % CIs of the mean return (all scenarios):\n\n" + format_separation(sep))
+    table = "\n\n".join(parts)
+    if "oracle" in names:
+        ores = {} if ref is None else {int(k): v for k, v in (ref.meta.get("oracle_results") or {}).items()}
+        if "oracle" in pols:
+            ores.update(_oracle_results_from_dir(pols["oracle"].cache_dir, split, want["oracle"]))
+        info["oracle"] = o = oracle_statistics([ores[k] for k in oracle_scenarios if k in ores])
+        if o["n"]:
+            log(f"oracle: proven optimal on {o['n_proven']}/{o['n']} scenarios over {o['n_candidates']} actions "
+                f"each; {o['linear_solves_per_scenario']:.0f} linear + {o['full_solves_mean']:.1f} full solves per "
+                f"scenario (mean); superposition error of the chosen action's reward <= "
+                f"{o['superposition_error_max']:.1e} where it keeps contact ({o['n_chosen_keeps_contact']}/{o['n']})")
     write_csv(records, out / "episodes.csv")
     (out / "table.md").write_text(table + "\n")
-    if plot:
-        plot_returns(records, summaries, out / "benchmark.png")
-    from tbi_env.envs import scenarios as sc
+    if plot and summaries:
+        plot_returns(main_recs, summaries, out / "benchmark.png")
 
+    def describe(n, p):
+        if hasattr(p, "describe"):
+            return p.describe()
+        return {"name": n, "path": str(getattr(p, "path", ""))}
+
+    pol_meta = {n: describe(n, p) for n, p in pols.items()}
+    if ref is not None:
+        for p in ref_info.get("used_for", {}):
+            pol_meta.setdefault(p, ref.meta.get("policies", {}).get(p, {"name": p}))
     meta = {
         "env_id": "tbi_env/TrackMaintenance-v0",
         "env_kwargs": env_kwargs,
         "split": split,
-        "scenarios": [int(k) for k in scenarios],
+        "scenarios": _ranges_text(scenarios),
+        "oracle_scenarios": _ranges_text(oracle_scenarios) if "oracle" in names else None,
         "scenario_set_version": sc.SCENARIO_SET_VERSION,
         "env_source_fingerprint": env_fingerprint(),
         "limits": limits,
-        "policies": {n: (p.describe() if hasattr(p, "describe") else {"name": n, "path": str(getattr(p, "path", ""))})
-                     for n, p in pols.items()},
+        "policies": pol_meta,
         "policy_info": info,
+        "reference": ref_info,
         "started_utc": started.isoformat(timespec="seconds"),
         "wall_time_s": round(time.perf_counter() - t0, 1),
         "machine": {"platform": platform.platform(), "cpu_count": os.cpu_count()},
         "n_workers": n_workers,
         "bootstrap_seed": seed,
     }
-    summary = {"meta": meta, "results": [s.to_json() for s in summaries], "table": table}
+    summary = {"meta": meta, "results": [s.to_json() for s in summaries],
+               "results_oracle_subset": [s.to_json() for s in sub_summaries], "separation": sep, "table": table}
     (out / "summary.json").write_text(json.dumps(summary, indent=1, default=str))
     return summary
+
+
+def _ranges_text(ks: Sequence[int]) -> str:
+    from agents.reference import _ranges
+
+    return _ranges(sorted(int(k) for k in ks))
 
 
 def build_parser(parser: argparse.ArgumentParser | None = None) -> argparse.ArgumentParser:
@@ -460,8 +654,11 @@ def build_parser(parser: argparse.ArgumentParser | None = None) -> argparse.Argu
     p.add_argument("--policies", default=",".join(DEFAULT_POLICIES),
                    help=f"comma-separated policies from {','.join(DEFAULT_POLICIES)} (default: all)")
     p.add_argument("--ppo", nargs="*", default=[], metavar="MODEL.zip", help="saved PPO models to evaluate")
-    p.add_argument("--scenarios", default=None, help='test scenario indices, e.g. "0-39" or "0,3,7" '
-                   f"(default: 0-{DEFAULT_N_SCENARIOS - 1})")
+    p.add_argument("--scenarios", default=None, help='scenario indices, e.g. "0-39" or "0,3,7" '
+                   "(default: the whole split: test 0-1999)")
+    p.add_argument("--oracle-scenarios", default=None,
+                   help=f'scenarios for the oracle, a subset of --scenarios (default: those below {DEFAULT_N_ORACLE}); '
+                        'the normalised score is computed on them')
     p.add_argument("--n-scenarios", type=int, default=None, help="use test scenarios 0 .. N-1")
     p.add_argument("--split", default="test", choices=("test", "validation"),
                    help="scenario split to evaluate on (the benchmark's is test)")
@@ -470,6 +667,10 @@ def build_parser(parser: argparse.ArgumentParser | None = None) -> argparse.Argu
     p.add_argument("--cache-dir", type=Path, default=Path("runs/cache"),
                    help="cache of the grid search and oracle results (keyed by env kwargs and scenario-set version)")
     p.add_argument("--no-cache", action="store_true", help="recompute the grid search and the oracle")
+    p.add_argument("--no-reference", action="store_true",
+                   help="evaluate the baselines and the oracle live instead of using the committed reference set "
+                        "(agents/results, see agents.reference)")
+    p.add_argument("--reference-dir", type=Path, default=None, help="folder of reference sets (default agents/results)")
     p.add_argument("--n-workers", type=int, default=2, help="worker processes")
     p.add_argument("--grid-scenarios", type=int, default=DEFAULT_GRID_SCENARIOS,
                    help="train scenarios 0 .. N-1 for the threshold grid search")
@@ -490,19 +691,21 @@ def run_from_args(args) -> int:
     elif args.scenarios is not None:
         scen = _parse_scenarios(args.scenarios)
     else:
-        scen = list(range(DEFAULT_N_SCENARIOS))
+        scen = None
+    oscen = None if args.oracle_scenarios is None else _parse_scenarios(args.oracle_scenarios)
     if args.n_workers < 1:
         raise ValueError(f"--n-workers must be >= 1, got {args.n_workers}")
     if args.env_kwargs is not None and not isinstance(args.env_kwargs, dict):
         raise ValueError(f"--env-kwargs must be a JSON object, got {args.env_kwargs!r}")
     summary = run_benchmark(
-        policies=names, ppo=args.ppo, scenarios=scen, split=args.split, env_kwargs=args.env_kwargs,
+        policies=names, ppo=args.ppo, scenarios=scen, oracle_scenarios=oscen, split=args.split,
+        env_kwargs=args.env_kwargs, reference=not args.no_reference, reference_dir=args.reference_dir,
         out=args.out, n_workers=args.n_workers, grid_scenarios=args.grid_scenarios,
         cache_dir=None if args.no_cache else args.cache_dir, seed=args.seed, plot=not args.no_plot,
         progress=not args.no_progress, log=lambda m: print(m, file=sys.stderr),
     )
     print(summary["table"])
-    print(f"\n{len(scen)} {args.split} scenarios; per-episode CSV, table, JSON and plot in {args.out} "
+    print(f"\n{summary['meta']['scenarios']} of {args.split}; per-episode CSV, table, JSON and plot in {args.out} "
           f"({summary['meta']['wall_time_s']:.0f} s)")
     return 0
 

@@ -62,23 +62,37 @@ def test_benchmark_cli__handful_of_scenarios(tmp_path, fast_env_kwargs, capsys):
                "--cache-dir", str(tmp_path / "cache"), "--n-workers", "1", "--grid-scenarios", "3", "--no-progress"])
     assert rc == 0
     printed = capsys.readouterr().out
-    table = (out / "table.md").read_text().strip()
-    assert table in printed
-    rows = table.splitlines()[2:]
-    names = [r.split("|")[1].strip() for r in rows]
-    assert names == ["do-nothing", "treat-everything", "random", "threshold", "threshold-tuned", "oracle"]
+    text = (out / "table.md").read_text().strip()
+    assert text in printed
+    main_part, sub_part = text.split("Oracle subset")[0], text.split("Oracle subset")[1]
+    assert "All 3 test scenarios" in main_part and "(0-2, 3 scenarios" in sub_part
+
+    def names_of(part):
+        return [r.split("|")[1].strip() for r in part.splitlines() if r.startswith("| ") and "policy" not in r]
+
+    assert names_of(main_part) == ["do-nothing", "treat-everything", "random", "threshold", "threshold-tuned"]
+    assert names_of(sub_part.split("Marginal")[0]) == ["do-nothing", "treat-everything", "random", "threshold",
+                                                      "threshold-tuned", "oracle"]
+    assert "score (do-nothing 0, oracle 100)" in sub_part and "score" not in main_part
     with open(out / "episodes.csv") as fh:
         data = list(csv.DictReader(fh))
     assert tuple(data[0]) == CSV_FIELDS and len(data) == 6 * 3
     assert {d["split"] for d in data} == {"test"} and sorted({int(d["scenario"]) for d in data}) == [0, 1, 2]
     summary = json.loads((out / "summary.json").read_text())
-    res = {r["policy"]: r for r in summary["results"]}
+    assert [r["policy"] for r in summary["results"]] == names_of(main_part)
+    res = {r["policy"]: r for r in summary["results_oracle_subset"]}
     if res["oracle"]["mean_return"]["estimate"] > res["do-nothing"]["mean_return"]["estimate"]:
         assert res["do-nothing"]["score"]["estimate"] == pytest.approx(0.0)
         assert res["oracle"]["score"]["estimate"] == pytest.approx(100.0)
     else:  # the oracle found nothing worth doing on these scenarios: no score scale
         assert res["oracle"]["mean_return"]["estimate"] == res["do-nothing"]["mean_return"]["estimate"]
         assert res["oracle"]["score"] is None
+    # the separation verdicts: every policy but the two anchors against both anchors, consistent with the CIs
+    sep = summary["separation"]
+    assert {(r["policy"], r["against"]) for r in sep} == {(p, a) for p in ["random", "threshold", "threshold-tuned"]
+                                                          for a in ["do-nothing", "treat-everything"]}
+    for r in sep:
+        assert r["separated"] == (r["policy_ci"][0] > r["against_ci"][1])
     # the oracle is the best policy on every scenario
     ret = {}
     for d in data:
@@ -86,11 +100,12 @@ def test_benchmark_cli__handful_of_scenarios(tmp_path, fast_env_kwargs, capsys):
     assert all(np.all(np.array(ret["oracle"]) >= np.array(v) - 1e-9) for v in ret.values())
     assert (out / "benchmark.png").stat().st_size < 300_000
     assert summary["meta"]["split"] == "test" and summary["meta"]["policy_info"]["grid_search"]["split"] == "train"
+    assert summary["meta"]["reference"]["status"] == "no reference set for these env kwargs and split"
     # second run uses the caches (grid search and oracle) and gives the same table
     rc = main(["--n-scenarios", "3", "--env-kwargs", json.dumps(fast_env_kwargs), "--out", str(out),
                "--cache-dir", str(tmp_path / "cache"), "--n-workers", "1", "--grid-scenarios", "3", "--no-progress",
                "--no-plot"])
-    assert rc == 0 and (out / "table.md").read_text().strip() == table
+    assert rc == 0 and (out / "table.md").read_text().strip() == text
 
 
 def test_benchmark_cli__bad_input(capsys):
