@@ -2,26 +2,36 @@
 
 Every policy — the baselines, the grid-searched threshold policy, the oracle and any saved PPO model
 given by path — is run once on each of the same fixed **test** scenarios (common random numbers, one
-evaluation path, :mod:`agents.evaluation`). The benchmark prints a markdown table and writes, into
-``--out``:
+evaluation path, :mod:`agents.evaluation`): by default the whole test split (2 000 scenarios) for every
+policy but the oracle, and the first 200 of them for the oracle (~10 s of solves per scenario). The
+baselines' and the oracle's episodes come from the committed reference set (:mod:`agents.reference`,
+spot-checked against live runs at every use) where it covers them; everything else — the saved models
+above all — is evaluated live. The benchmark prints and writes, into ``--out``:
 
+- ``table.md`` — two markdown tables: (1) every policy but the oracle on all benchmark scenarios, (2) every
+  policy *and* the oracle on the oracle's subset, with the normalised score; then, for every policy but the
+  two anchors, whether its marginal 95 % CI lies entirely above those of do-nothing and treat-everything;
 - ``episodes.csv`` — one row per policy and scenario (return, reward terms, cost, peaks, exceedances,
-  actions), so anyone can re-aggregate;
-- ``table.md`` — the table; ``summary.json`` — the same numbers plus the run's metadata (env kwargs,
-  scenario set version, versions, date, machine, wall time);
+  actions), so anyone can re-aggregate; ``summary.json`` — the numbers plus the run's metadata (env kwargs,
+  scenario set version, reference set and spot check, versions, date, machine, wall time);
 - ``benchmark.png`` — per-episode returns of each policy (box and points) with the mean and its CI.
 
 Columns: mean episode return with its 95 % percentile-bootstrap CI; interquartile mean (IQM) with its CI;
-the paired mean difference to do-nothing with its bootstrap CI (scenarios resampled, both policies on the
-same scenarios: the comparison common random numbers allow, far tighter than comparing the two marginal
-intervals when scenarios differ much in difficulty);
-the normalised score ``100 (R - R_do-nothing) / (R_oracle - R_do-nothing)`` of the mean returns, with a
-paired bootstrap CI (scenarios resampled jointly for the three policies); mean maintenance cost; and the
+the paired mean differences to do-nothing and to treat-everything with their bootstrap CIs (scenarios
+resampled, both policies on the same scenarios: the comparison common random numbers allow, far tighter than
+comparing the two marginal intervals when scenarios differ much in difficulty); the normalised score
+``100 (R - R_do-nothing) / (R_oracle - R_do-nothing)`` of the mean returns, with a paired bootstrap CI
+(scenarios resampled jointly for the three policies; oracle subset only); mean maintenance cost; and the
 rates (fraction of passages) of car body acceleration above the env's limit, of unloading ratio above the
 env's limit, and of wheel jumps (contact lost).
 
+Why 2 000 scenarios: returns range from 0 to about -30 between scenarios (a wheel jump in about half the
+do-nothing passages), so the marginal 95 % CI of a mean return is about +-0.8 with 200 scenarios and +-0.25
+with 2 000 — only then can two policies whose means differ by ~0.5 (a third of the oracle's gain over
+do-nothing) show non-overlapping intervals.
+
 Scenario splits (``tbi_env.envs.scenarios``): *train* (random resets, the grid search), *validation*
-(scenarios 0–99; PPO model selection during training), *test* (0–199; this benchmark only — nothing
+(scenarios 0–99; PPO model selection during training), *test* (0–1999; this benchmark only — nothing
 is trained or tuned on it).
 """
 
