@@ -249,52 +249,81 @@ def row_blocks(Dg: np.ndarray, Lo: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True, inline="always")
-def _chol_solve_small(W, idx, m, g, out):  # pragma: no cover - numba
-    """Solve W[idx,idx] x = g[idx] (SPD, m = len) by dense Cholesky; x into out[idx]."""
-    Lm = np.zeros((m, m))
+def _chol_solve_small(W, idx, m, g, out, Lm, y, rd):  # pragma: no cover - numba
+    """Solve W[idx,idx] x = g[idx] (SPD, m = len) by dense Cholesky; x into out[idx].
+
+    Lm (≥ m × m), y (≥ m) and rd (≥ m, reciprocal diagonal of the factor) are work arrays (every
+    entry read is written first). The dot products run as 4 interleaved partial sums (short
+    dependency chains: the small solve is latency-bound).
+    """
     for i in range(m):
+        ii = idx[i]
         for j in range(i + 1):
-            s = W[idx[i], idx[j]]
-            for k in range(j):
-                s -= Lm[i, k] * Lm[j, k]
+            s0 = W[ii, idx[j]]
+            s1 = 0.0
+            s2 = 0.0
+            s3 = 0.0
+            k = 0
+            while k + 4 <= j:
+                s0 -= Lm[i, k] * Lm[j, k]
+                s1 -= Lm[i, k + 1] * Lm[j, k + 1]
+                s2 -= Lm[i, k + 2] * Lm[j, k + 2]
+                s3 -= Lm[i, k + 3] * Lm[j, k + 3]
+                k += 4
+            while k < j:
+                s0 -= Lm[i, k] * Lm[j, k]
+                k += 1
+            s = (s0 + s1) + (s2 + s3)
             if i == j:
                 if not s > 0.0:
                     return False
                 Lm[i, i] = math.sqrt(s)
+                rd[i] = 1.0 / Lm[i, i]
             else:
-                Lm[i, j] = s / Lm[j, j]
-    y = np.empty(m)
+                Lm[i, j] = s * rd[j]
     for i in range(m):
-        s = g[idx[i]]
-        for k in range(i):
-            s -= Lm[i, k] * y[k]
-        y[i] = s / Lm[i, i]
+        s0 = g[idx[i]]
+        s1 = 0.0
+        k = 0
+        while k + 2 <= i:
+            s0 -= Lm[i, k] * y[k]
+            s1 -= Lm[i, k + 1] * y[k + 1]
+            k += 2
+        if k < i:
+            s0 -= Lm[i, k] * y[k]
+        y[i] = (s0 + s1) * rd[i]
     for i in range(m - 1, -1, -1):
-        s = y[i]
-        for k in range(i + 1, m):
-            s -= Lm[k, i] * y[k]
-        y[i] = s / Lm[i, i]
+        s0 = y[i]
+        s1 = 0.0
+        k = i + 1
+        while k + 2 <= m:
+            s0 -= Lm[k, i] * y[k]
+            s1 -= Lm[k + 1, i] * y[k + 1]
+            k += 2
+        if k < m:
+            s0 -= Lm[k, i] * y[k]
+        y[i] = (s0 + s1) * rd[i]
     for i in range(m):
         out[idx[i]] = y[i]
     return True
 
 
 @njit(cache=True, inline="always")
-def solve_contact(W, Wc, g0, active, contact_loss, F):  # pragma: no cover - numba
-    """Contact forces F (n_c) with W = G + H + I/k_H and Wc = G + H.
+def solve_contact(W, g0, active, contact_loss, F, idx, Lw, yw, rw):  # pragma: no cover - numba
+    """Contact forces F (n_c) with W = G + H + I/k_H; idx (n_c), Lw (n_c, n_c), yw, rw (n_c) are work arrays.
 
-    Without contact loss: W F = g0. With contact loss: the complementarity F ≥ 0, δ = g0 − Wc F,
+    Without contact loss: W F = g0. With contact loss: the complementarity F ≥ 0, δ = g0 − (G + H) F,
     F = k_H max(δ, 0) (equivalently W_SS F_S = g0_S on the contact set S, δ ≤ 0 off it), by block
     pivoting from ``active`` (updated in place); PGS fallback. Returns the number of iterations
-    (negative on failure).
+    (negative on failure). δ of a wheel off the contact set is ``g0_i − Σ_k W_ik F_k``: its own
+    F_i is 0, so the diagonal 1/k_H contributes an exact zero (the same sum as with G + H).
     """
     n = g0.shape[0]
-    idx = np.empty(n, dtype=np.int64)
     if not contact_loss:
         for i in range(n):
             idx[i] = i
             active[i] = True
-        if not _chol_solve_small(W, idx, n, g0, F):
+        if not _chol_solve_small(W, idx, n, g0, F, Lw, yw, rw):
             return -1
         return 1
     for it in range(1, 60):
@@ -305,7 +334,7 @@ def solve_contact(W, Wc, g0, active, contact_loss, F):  # pragma: no cover - num
                 idx[m] = i
                 m += 1
         if m > 0:
-            if not _chol_solve_small(W, idx, m, g0, F):
+            if not _chol_solve_small(W, idx, m, g0, F, Lw, yw, rw):
                 return -1
         changed = False
         for i in range(n):
@@ -316,7 +345,7 @@ def solve_contact(W, Wc, g0, active, contact_loss, F):  # pragma: no cover - num
             else:
                 d = g0[i]
                 for k in range(n):
-                    d -= Wc[i, k] * F[k]
+                    d -= W[i, k] * F[k]
                 if d > 0.0:
                     active[i] = True
                     changed = True
@@ -970,10 +999,10 @@ def passage_kernel(
     x_nodes,
     node_block,
     Ginv,
-    Mv,
-    Cv,
-    Avinv,
-    gv,
+    VmT,
+    VcT,
+    AvT,
+    qv,
     c_veh,
     c_dof,
     Hc,
@@ -1029,7 +1058,7 @@ def passage_kernel(
     nn = x_nodes.shape[0]
     nb = FD.shape[0]
     n_spans = mid_b.shape[0]
-    gw = (Ginv.shape[1] - 1) // 2
+    gw = (Ginv.shape[1] - 1 - 2 * G_PAD) // 2
     w1 = np.zeros(ns)
     w2 = np.zeros(ns)
     bs = np.zeros(ns)
@@ -1037,13 +1066,18 @@ def passage_kernel(
     u0 = np.zeros(ns)
     fx = np.zeros(ns)
     wv_hi = -1
-    bv = np.empty(nd)
+    w1v = np.empty(nd)
+    w2v = np.empty(nd)
     v0 = np.zeros((nveh, nd))
     g0 = np.empty(nc)
     Fc = np.zeros(nc)
     W = np.empty((nc, nc))
-    Wc = np.empty((nc, nc))
     Gb = np.zeros((nc, nc, 4, 4))
+    near = np.zeros((nc, nc), dtype=np.bool_)
+    idx_w = np.empty(nc, dtype=np.int64)  # work arrays of the contact solve
+    L_w = np.empty((nc, nc))
+    y_w = np.empty(nc)
+    r_w = np.empty(nc)
     ew = np.zeros(nw, dtype=np.int64)
     eprev = np.full(nw, -2, dtype=np.int64)
     Nw = np.zeros((nw, 4))
@@ -1124,19 +1158,18 @@ def passage_kernel(
                 if cidx[j] < 0 and onr[j]:
                     for p in range(4):
                         fx[rail_pos[2 * ew[j] + p]] = 0.0
+            # train: contact-free response v0 = A_v⁻¹(g + M_v w1 + C_v w2) = q + (A_v⁻¹M_v) w1 + (A_v⁻¹C_v) w2
             for k in range(nveh):
+                for m in range(nd):
+                    w1v[m] = a0 * uv[k, m] + a2 * vv[k, m] + a3 * av[k, m]
+                    w2v[m] = a1 * uv[k, m] + a4 * vv[k, m] + a5 * av[k, m]
                 for i in range(nd):
-                    s = gv[k, i]
-                    for m in range(nd):
-                        s += Mv[k, i, m] * (a0 * uv[k, m] + a2 * vv[k, m] + a3 * av[k, m]) + Cv[k, i, m] * (
-                            a1 * uv[k, m] + a4 * vv[k, m] + a5 * av[k, m]
-                        )
-                    bv[i] = s
-                for i in range(nd):
-                    s = 0.0
-                    for m in range(nd):
-                        s += Avinv[k, i, m] * bv[m]
-                    v0[k, i] = s
+                    v0[k, i] = qv[k, i]
+                for m in range(nd):
+                    x1 = w1v[m]
+                    x2 = w2v[m]
+                    for i in range(nd):
+                        v0[k, i] += VmT[k, m, i] * x1 + VcT[k, m, i] * x2
             # ---- 2. contact-free structure response, only where the contact problem reads it ----
             # (blocks from the rearmost wheel in contact up: the backward sweep from bhi down to
             # there gives exactly the values of the full solve)
@@ -1164,22 +1197,30 @@ def passage_kernel(
                         bj = 2 * ew[j]
                         bk = 2 * ew[jj]
                         if chg[j] or chg[jj]:
-                            for p in range(4):
-                                for q in range(4):
-                                    dd = bk + q - bj - p + gw
-                                    Gb[c, d, p, q] = Ginv[bj + p, dd] if 0 <= dd <= 2 * gw else 0.0
-                        for p in range(4):
-                            q0 = 0.0
-                            for q in range(4):
-                                q0 += Gb[c, d, p, q] * Nw[jj, q]
-                            s += Nw[j, p] * q0
-                    Wc[c, d] = s
-                    Wc[d, c] = s
+                            # the pair's 4 × 4 block G[bj + p, bk + q]; beyond the band it is zero
+                            near[c, d] = abs(bk - bj) <= gw + G_PAD - 3
+                            if near[c, d]:
+                                for p in range(4):
+                                    col = bk - bj - p + gw + G_PAD
+                                    Gb[c, d, p, 0] = Ginv[bj + p, col]
+                                    Gb[c, d, p, 1] = Ginv[bj + p, col + 1]
+                                    Gb[c, d, p, 2] = Ginv[bj + p, col + 2]
+                                    Gb[c, d, p, 3] = Ginv[bj + p, col + 3]
+                        if near[c, d]:
+                            n0 = Nw[j, 0]
+                            n1 = Nw[j, 1]
+                            n2 = Nw[j, 2]
+                            n3 = Nw[j, 3]
+                            t0 = n0 * Gb[c, d, 0, 0] + n1 * Gb[c, d, 1, 0] + n2 * Gb[c, d, 2, 0] + n3 * Gb[c, d, 3, 0]
+                            t1 = n0 * Gb[c, d, 0, 1] + n1 * Gb[c, d, 1, 1] + n2 * Gb[c, d, 2, 1] + n3 * Gb[c, d, 3, 1]
+                            t2 = n0 * Gb[c, d, 0, 2] + n1 * Gb[c, d, 1, 2] + n2 * Gb[c, d, 2, 2] + n3 * Gb[c, d, 3, 2]
+                            t3 = n0 * Gb[c, d, 0, 3] + n1 * Gb[c, d, 1, 3] + n2 * Gb[c, d, 2, 3] + n3 * Gb[c, d, 3, 3]
+                            s += (t0 * Nw[jj, 0] + t1 * Nw[jj, 1]) + (t2 * Nw[jj, 2] + t3 * Nw[jj, 3])
                     W[c, d] = s
                     W[d, c] = s
                 W[c, c] += 1.0 / kH
             if nc > 0:
-                it = solve_contact(W, Wc, g0, active, contact_loss, Fc)
+                it = solve_contact(W, g0, active, contact_loss, Fc, idx_w, L_w, y_w, r_w)
                 if it < 0:
                     return 2, step
             # ---- 4. updates ----
@@ -1199,7 +1240,7 @@ def passage_kernel(
             for c in range(nc):
                 k = c_veh[c]
                 for i in range(nd):
-                    v0[k, i] += Avinv[k, i, c_dof[c]] * Fc[c]
+                    v0[k, i] += AvT[k, c_dof[c], i] * Fc[c]
             for k in range(nveh):
                 for i in range(nd):
                     s = v0[k, i]
@@ -1295,8 +1336,10 @@ class Assembled:
     coef: np.ndarray  # (8,) Newmark a0..a7
     Dinv: np.ndarray  # block Cholesky of A = K + a0 M + a1 C
     B: np.ndarray
-    Ginv: np.ndarray  # (n_rail_dof, 2w+1) band of the block of A⁻¹ on the rail DOFs
+    Ginv: np.ndarray  # (n_rail_dof, 2w+1+2·G_PAD) band of the block of A⁻¹ on the rail DOFs (zero-padded)
     Avinv: np.ndarray  # (n_veh, nd, nd) inverse of each vehicle's effective matrix
+    VmT: np.ndarray  # (n_veh, nd, nd) (A_v⁻¹ M_v)ᵀ of each vehicle
+    VcT: np.ndarray  # (n_veh, nd, nd) (A_v⁻¹ C_v)ᵀ of each vehicle
     Hc: np.ndarray  # (n_c, n_c) train compliance at the contact wheelsets
     FD: np.ndarray  # (n_blocks, 3, 4, 4) factor arrays [Dinv_b, E_b, F_b] of the sweeps
     narrow: np.ndarray  # (n_blocks,) int64: bit 0 E_b[:, :2] = 0, bit 1 F_b[:, 2:] = 0 (exact zeros)
@@ -1437,6 +1480,8 @@ def assembled(model: ModelConfig, dt: float) -> Assembled:
             B=B,
             Ginv=Ginv,
             Avinv=np.ascontiguousarray(Avinv),
+            VmT=np.ascontiguousarray(np.transpose(Avinv @ sm.Mv, (0, 2, 1))),
+            VcT=np.ascontiguousarray(np.transpose(Avinv @ sm.Cv, (0, 2, 1))),
             Hc=Hc,
             FD=FD,
             narrow=_narrow_flags(FD),
@@ -1452,8 +1497,12 @@ def _narrow_flags(FD: np.ndarray) -> np.ndarray:
     return (e.astype(np.int64) | (2 * f.astype(np.int64))).astype(np.int64)
 
 
+G_PAD = 8  # zero columns on each side of the band storage of the rail compliance
+
+
 def _band(G: np.ndarray, model: ModelConfig) -> np.ndarray:
-    """Band storage ``Gb[r, c − r + w]`` of the rail compliance block, |c − r| ≤ w.
+    """Band storage ``Gb[r, c − r + w + G_PAD]`` of the rail compliance block, |c − r| ≤ w, with
+    G_PAD zero columns on either side (the kernel reads a wheel pair's 4 × 4 block without bounds tests).
 
     w covers every pair of wheelsets of the train (all that the kernel reads) but stops where
     |G| has decayed below 1e-17 of the row maximum (the dynamic compliance is local at small dt).
@@ -1471,10 +1520,10 @@ def _band(G: np.ndarray, model: ModelConfig) -> np.ndarray:
             w = d
             break
     w = min(w_max, w + 4)
-    out = np.zeros((n, 2 * w + 1))
+    out = np.zeros((n, 2 * w + 1 + 2 * G_PAD))
     for d in range(-w, w + 1):
         r = idx[max(0, -d) : n - max(0, d)]
-        out[r, d + w] = G[r, r + d]
+        out[r, d + w + G_PAD] = G[r, r + d]
     return out
 
 
@@ -1634,10 +1683,10 @@ def run_passage(
         st.x_nodes,
         sm.layout.node_block,
         asm.Ginv,
-        sm.Mv,
-        sm.Cv,
-        asm.Avinv,
-        gv_rel,
+        asm.VmT,
+        asm.VcT,
+        np.ascontiguousarray(np.transpose(asm.Avinv, (0, 2, 1))),
+        np.einsum("kij,kj->ki", asm.Avinv, gv_rel),
         sm.c_veh,
         sm.c_dof,
         asm.Hc,
