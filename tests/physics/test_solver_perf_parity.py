@@ -76,3 +76,64 @@ def test_parity__reduced_paper_model_against_sparse_baseline(speed_kmh, band, co
         assert _rel(getattr(fast, f), getattr(ref, f)) < tol, f
     if contact_loss and speed_kmh > 350:
         assert np.any(fast.contact_force == 0.0)  # the flight (contact-set) path is exercised
+
+
+def test_rail_compliance_band__zero_padded_storage():
+    """The band of the rail compliance block carries G_PAD zero columns on either side (the kernel reads a
+    wheel pair's 4 x 4 block without bounds tests) and holds G[r, r + d] at column d + w + G_PAD."""
+    model = api.load_model("small")
+    asm = solver.assembled(model, 0.001)
+    pad = solver.G_PAD
+    G = asm.Ginv
+    w = (G.shape[1] - 1 - 2 * pad) // 2
+    assert not np.any(G[:, :pad]) and not np.any(G[:, -pad:])
+    # symmetry of the stored band: G[r, r + d] == G[r + d, r]
+    n = G.shape[0]
+    scale = float(np.max(np.abs(G)))
+    for d in (1, 2, 7, w):
+        r = np.arange(n - d)
+        assert np.allclose(G[r, d + w + pad], G[r + d, -d + w + pad], rtol=1e-10, atol=1e-12 * scale)
+    assert np.all(G[np.arange(n), w + pad] > 0.0)  # the diagonal (a compliance) is positive
+
+
+def test_parity__wheel_pairs_beyond_the_compliance_band():
+    """dt = 5e-4 s: the band of the rail compliance (decayed below 1e-17) is shorter than the train, so
+    the kernel skips the far wheel pairs (exact zeros); rough rail at 380 km/h so that wheels also fly."""
+    model = _reduced_paper()
+    dt = 5e-4
+    speed = 380.0 / 3.6
+    asm = solver.assembled(model, dt)
+    w = (asm.Ginv.shape[1] - 1 - 2 * solver.G_PAD) // 2
+    # far pairs exist: wheel distance in rail DOFs (2 per 0.5 m node) beyond the band
+    assert 2.0 * model.train_wheel_span / model.solver.element_length > w + 6
+    x0w, n = api.passage_geometry(model, speed, dt)
+    n = min(n, int(np.ceil(45.0 / (speed * dt))))  # front wheelset from 20 m before the bridge to 25 m on it
+    rng = np.random.default_rng(11)
+    x_lo = float(x0w.min()) - 1.0
+    prof = generate(
+        "german-high",
+        length=float(x0w.max() + speed * n * dt) + 1.0 - x_lo,
+        dx=0.02,
+        band=(0.3, 30.0),
+        rng=rng,
+        x0=x_lo,
+    )
+    r = prof(x0w[None, :] + speed * (np.arange(n + 1) * dt)[:, None]) * 2.0
+    fast = solver.run_passage(asm, speed=speed, x0w=x0w, n_steps=n, r=r, contact_loss=True)
+    ref = reference_passage(model, dt=dt, speed=speed, x0w=x0w, n_steps=n, r=r, contact_loss=True)
+    for f in FIELDS:
+        tol = 1e-7 if f == "carbody_acceleration" else 1e-8
+        assert _rel(getattr(fast, f), getattr(ref, f)) < tol, f
+    assert np.array_equal(fast.contact_force == 0.0, ref.contact_force == 0.0)
+    assert np.any(fast.contact_force == 0.0)
+
+
+def test_contact_loss_path__identical_to_linear_spring_while_in_contact():
+    """With contact loss allowed but no wheel separating, the contact solve takes the same path as
+    ``contact_loss=False`` (same Cholesky on all wheelsets): identical histories, bit for bit."""
+    model = api.load_model("small")
+    a = api.simulate(speed_kmh=250.0, band=(2.0, 30.0), seed=4, model=model, dt=0.002, contact_loss=True)
+    b = api.simulate(speed_kmh=250.0, band=(2.0, 30.0), seed=4, model=model, dt=0.002, contact_loss=False)
+    assert np.all(a.contact_force > 0.0)
+    for f in FIELDS:
+        assert np.array_equal(getattr(a, f), getattr(b, f)), f
