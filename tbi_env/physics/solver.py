@@ -56,6 +56,11 @@ from tbi_env.physics.vehicles import TrainMatrices, train_matrices
 # block-tridiagonal (4 × 4 blocks) linear algebra: the structure matrices in position order
 
 BS = 4  # block size
+# unsigned index constants: numba handles negative indices for signed ones (a compare and select per access)
+_U1 = np.uint64(1)
+_U2 = np.uint64(2)
+_U3 = np.uint64(3)
+_U4 = np.uint64(4)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -249,68 +254,59 @@ def row_blocks(Dg: np.ndarray, Lo: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True, inline="always")
-def _chol_solve_small(W, idx, m, g, out, Lm, y, rd):  # pragma: no cover - numba
+def _chol_solve_small(W, idx, m, g, out, Lm, y, col, rd):  # pragma: no cover - numba
     """Solve W[idx,idx] x = g[idx] (SPD, m = len) by dense Cholesky; x into out[idx].
 
-    Lm (≥ m × m), y (≥ m) and rd (≥ m, reciprocal diagonal of the factor) are work arrays (every
-    entry read is written first). The dot products run as 4 interleaved partial sums (short
-    dependency chains: the small solve is latency-bound).
+    Lm (≥ m × m), y, col and rd (≥ m; rd: reciprocal diagonal of the factor) are work arrays (every
+    entry read is written first).
+    Right-looking (outer-product) order: after each column of the factor, the trailing rows are
+    updated by independent, contiguous multiply-adds (the row-by-row inner-product form is a chain
+    of dependent operations, slow for this latency-bound small solve); the triangular solves
+    likewise. Each entry accumulates its terms in the same order as the inner-product form.
     """
-    for i in range(m):
-        ii = idx[i]
-        for j in range(i + 1):
-            s0 = W[ii, idx[j]]
-            s1 = 0.0
-            s2 = 0.0
-            s3 = 0.0
-            k = 0
-            while k + 4 <= j:
-                s0 -= Lm[i, k] * Lm[j, k]
-                s1 -= Lm[i, k + 1] * Lm[j, k + 1]
-                s2 -= Lm[i, k + 2] * Lm[j, k + 2]
-                s3 -= Lm[i, k + 3] * Lm[j, k + 3]
-                k += 4
-            while k < j:
-                s0 -= Lm[i, k] * Lm[j, k]
-                k += 1
-            s = (s0 + s1) + (s2 + s3)
-            if i == j:
-                if not s > 0.0:
-                    return False
-                Lm[i, i] = math.sqrt(s)
-                rd[i] = 1.0 / Lm[i, i]
-            else:
-                Lm[i, j] = s * rd[j]
-    for i in range(m):
-        s0 = g[idx[i]]
-        s1 = 0.0
-        k = 0
-        while k + 2 <= i:
-            s0 -= Lm[i, k] * y[k]
-            s1 -= Lm[i, k + 1] * y[k + 1]
-            k += 2
-        if k < i:
-            s0 -= Lm[i, k] * y[k]
-        y[i] = (s0 + s1) * rd[i]
-    for i in range(m - 1, -1, -1):
-        s0 = y[i]
-        s1 = 0.0
-        k = i + 1
-        while k + 2 <= m:
-            s0 -= Lm[k, i] * y[k]
-            s1 -= Lm[k + 1, i] * y[k + 1]
-            k += 2
-        if k < m:
-            s0 -= Lm[k, i] * y[k]
-        y[i] = (s0 + s1) * rd[i]
-    for i in range(m):
-        out[idx[i]] = y[i]
+    um = np.uint64(m)
+    for i in range(um):
+        ii = np.uint64(idx[i])
+        for k in range(i + _U1):
+            Lm[i, k] = W[ii, np.uint64(idx[k])]
+        y[i] = g[ii]
+    for j in range(um):
+        d = Lm[j, j]
+        if not d > 0.0:
+            return False
+        ljj = math.sqrt(d)
+        Lm[j, j] = ljj
+        rj = 1.0 / ljj
+        rd[j] = rj
+        for i in range(j + _U1, um):
+            lij = Lm[i, j] * rj
+            Lm[i, j] = lij
+            col[i] = lij
+        for i in range(j + _U1, um):
+            lij = col[i]
+            for k in range(j + _U1, i + _U1):
+                Lm[i, k] -= lij * col[k]
+    # forward substitution L z = g (z in y), column by column
+    for j in range(um):
+        zj = y[j] * rd[j]
+        y[j] = zj
+        for i in range(j + _U1, um):
+            y[i] -= Lm[i, j] * zj
+    # back substitution Lᵀ x = z (x in y), row by row of Lᵀ from the bottom
+    for j_ in range(um):
+        j = um - _U1 - j_
+        xj = y[j] * rd[j]
+        y[j] = xj
+        for i in range(j):
+            y[i] -= Lm[j, i] * xj
+    for i in range(um):
+        out[np.uint64(idx[i])] = y[i]
     return True
 
 
 @njit(cache=True, inline="always")
-def solve_contact(W, g0, active, contact_loss, F, idx, Lw, yw, rw):  # pragma: no cover - numba
-    """Contact forces F (n_c) with W = G + H + I/k_H; idx (n_c), Lw (n_c, n_c), yw, rw (n_c) are work arrays.
+def solve_contact(W, g0, active, contact_loss, F, idx, Lw, yw, rw, dw):  # pragma: no cover - numba
+    """Contact forces F (n_c) with W = G + H + I/k_H; idx (n_c), Lw (n_c, n_c), yw, rw, dw (n_c) are work arrays.
 
     Without contact loss: W F = g0. With contact loss: the complementarity F ≥ 0, δ = g0 − (G + H) F,
     F = k_H max(δ, 0) (equivalently W_SS F_S = g0_S on the contact set S, δ ≤ 0 off it), by block
@@ -323,7 +319,7 @@ def solve_contact(W, g0, active, contact_loss, F, idx, Lw, yw, rw):  # pragma: n
         for i in range(n):
             idx[i] = i
             active[i] = True
-        if not _chol_solve_small(W, idx, n, g0, F, Lw, yw, rw):
+        if not _chol_solve_small(W, idx, n, g0, F, Lw, yw, rw, dw):
             return -1
         return 1
     for it in range(1, 60):
@@ -334,7 +330,7 @@ def solve_contact(W, g0, active, contact_loss, F, idx, Lw, yw, rw):  # pragma: n
                 idx[m] = i
                 m += 1
         if m > 0:
-            if not _chol_solve_small(W, idx, m, g0, F, Lw, yw, rw):
+            if not _chol_solve_small(W, idx, m, g0, F, Lw, yw, rw, dw):
                 return -1
         changed = False
         for i in range(n):
@@ -792,13 +788,23 @@ def rhs_narrow(TM, TC, segs, w1, w2, fx, bs, lo, hi):  # pragma: no cover - numb
             bs[o + np.uint64(7)] = s3
 
 
+def forward_arrays(FD: np.ndarray) -> np.ndarray:
+    """FW (nb, 2, 4, 4): ``FW[b, 0, j, :]`` = column j of Dinv_b, ``FW[b, 1, j, :]`` = column j of E_b.
+
+    Column storage lets the forward sweep form ``Dinv_b src_b`` and ``E_b y_{b−1}`` as sums of
+    contiguous 4-vectors times scalars (SIMD lanes = the 4 rows of a block)."""
+    return np.ascontiguousarray(np.transpose(FD[:, 0:2], (0, 1, 3, 2)))
+
+
 @njit(cache=True, fastmath={"contract"}, inline="always")
-def sweep_forward(FD, narrow, src, y, lo, hi, cont):  # pragma: no cover - numba
+def sweep_forward(FW, narrow, src, y, lo, hi, cont):  # pragma: no cover - numba
     """Forward sweep ``y_b = Dinv_b src_b − E_b y_{b−1}`` on blocks lo..hi (ghost-padded vectors).
 
     ``cont``: continue from the stored ``y_{lo−1}`` (else it is zero). Blocks with
     ``narrow[b] & 1`` have E_b[:, 0:2] = 0 exactly (two embankment rail nodes): those terms are
-    skipped, which leaves every sum bit for bit unchanged. ``src`` may be ``y``.
+    skipped, which leaves every sum bit for bit unchanged. ``src`` may be ``y``. Unsigned indices
+    (no negative-index handling) and the column storage of :func:`forward_arrays` let LLVM form
+    ``Dinv_b src_b`` as 4-lane SIMD off the recurrence's critical path.
     """
     p0 = 0.0
     p1 = 0.0
@@ -810,37 +816,38 @@ def sweep_forward(FD, narrow, src, y, lo, hi, cont):  # pragma: no cover - numba
         p2 = y[4 * lo + 2]
         p3 = y[4 * lo + 3]
     for b in range(lo, hi + 1):
-        o = 4 * b + 4
-        s0 = src[o]
-        s1 = src[o + 1]
-        s2 = src[o + 2]
-        s3 = src[o + 3]
-        c0 = FD[b, 0, 0, 0] * s0
-        c1 = FD[b, 0, 1, 0] * s0 + FD[b, 0, 1, 1] * s1
-        c2 = FD[b, 0, 2, 0] * s0 + FD[b, 0, 2, 1] * s1 + FD[b, 0, 2, 2] * s2
-        c3 = FD[b, 0, 3, 0] * s0 + FD[b, 0, 3, 1] * s1 + FD[b, 0, 3, 2] * s2 + FD[b, 0, 3, 3] * s3
-        if narrow[b] & 1:
-            q0 = (c0 - FD[b, 1, 0, 2] * p2) - FD[b, 1, 0, 3] * p3
-            q1 = (c1 - FD[b, 1, 1, 2] * p2) - FD[b, 1, 1, 3] * p3
-            q2 = (c2 - FD[b, 1, 2, 2] * p2) - FD[b, 1, 2, 3] * p3
-            q3 = (c3 - FD[b, 1, 3, 2] * p2) - FD[b, 1, 3, 3] * p3
+        ub = np.uint64(b)
+        o = ub * _U4 + _U4
+        x0 = src[o]
+        x1 = src[o + _U1]
+        x2 = src[o + _U2]
+        x3 = src[o + _U3]
+        c0 = FW[ub, 0, 0, 0] * x0 + FW[ub, 0, 1, 0] * x1 + FW[ub, 0, 2, 0] * x2 + FW[ub, 0, 3, 0] * x3
+        c1 = FW[ub, 0, 0, 1] * x0 + FW[ub, 0, 1, 1] * x1 + FW[ub, 0, 2, 1] * x2 + FW[ub, 0, 3, 1] * x3
+        c2 = FW[ub, 0, 0, 2] * x0 + FW[ub, 0, 1, 2] * x1 + FW[ub, 0, 2, 2] * x2 + FW[ub, 0, 3, 2] * x3
+        c3 = FW[ub, 0, 0, 3] * x0 + FW[ub, 0, 1, 3] * x1 + FW[ub, 0, 2, 3] * x2 + FW[ub, 0, 3, 3] * x3
+        if narrow[ub] & 1:
+            q0 = (c0 - FW[ub, 1, 2, 0] * p2) - FW[ub, 1, 3, 0] * p3
+            q1 = (c1 - FW[ub, 1, 2, 1] * p2) - FW[ub, 1, 3, 1] * p3
+            q2 = (c2 - FW[ub, 1, 2, 2] * p2) - FW[ub, 1, 3, 2] * p3
+            q3 = (c3 - FW[ub, 1, 2, 3] * p2) - FW[ub, 1, 3, 3] * p3
         else:
-            q0 = ((c0 - FD[b, 1, 0, 0] * p0) - FD[b, 1, 0, 1] * p1) - (
-                FD[b, 1, 0, 2] * p2 + FD[b, 1, 0, 3] * p3
+            q0 = ((c0 - FW[ub, 1, 0, 0] * p0) - FW[ub, 1, 1, 0] * p1) - (
+                FW[ub, 1, 2, 0] * p2 + FW[ub, 1, 3, 0] * p3
             )
-            q1 = ((c1 - FD[b, 1, 1, 0] * p0) - FD[b, 1, 1, 1] * p1) - (
-                FD[b, 1, 1, 2] * p2 + FD[b, 1, 1, 3] * p3
+            q1 = ((c1 - FW[ub, 1, 0, 1] * p0) - FW[ub, 1, 1, 1] * p1) - (
+                FW[ub, 1, 2, 1] * p2 + FW[ub, 1, 3, 1] * p3
             )
-            q2 = ((c2 - FD[b, 1, 2, 0] * p0) - FD[b, 1, 2, 1] * p1) - (
-                FD[b, 1, 2, 2] * p2 + FD[b, 1, 2, 3] * p3
+            q2 = ((c2 - FW[ub, 1, 0, 2] * p0) - FW[ub, 1, 1, 2] * p1) - (
+                FW[ub, 1, 2, 2] * p2 + FW[ub, 1, 3, 2] * p3
             )
-            q3 = ((c3 - FD[b, 1, 3, 0] * p0) - FD[b, 1, 3, 1] * p1) - (
-                FD[b, 1, 3, 2] * p2 + FD[b, 1, 3, 3] * p3
+            q3 = ((c3 - FW[ub, 1, 0, 3] * p0) - FW[ub, 1, 1, 3] * p1) - (
+                FW[ub, 1, 2, 3] * p2 + FW[ub, 1, 3, 3] * p3
             )
         y[o] = q0
-        y[o + 1] = q1
-        y[o + 2] = q2
-        y[o + 3] = q3
+        y[o + _U1] = q1
+        y[o + _U2] = q2
+        y[o + _U3] = q3
         p0 = q0
         p1 = q1
         p2 = q2
@@ -858,12 +865,13 @@ def sweep_backward(FD, narrow, y, x, lo, hi):  # pragma: no cover - numba
     p1 = 0.0
     p2 = 0.0
     p3 = 0.0
-    for b in range(hi, lo - 1, -1):
-        o = 4 * b + 4
+    for k in range(hi - lo + 1):
+        b = np.uint64(hi - k)  # unsigned: no negative-index handling
+        o = b * _U4 + _U4
         y0 = y[o]
-        y1 = y[o + 1]
-        y2 = y[o + 2]
-        y3 = y[o + 3]
+        y1 = y[o + _U1]
+        y2 = y[o + _U2]
+        y3 = y[o + _U3]
         c0 = FD[b, 0, 0, 0] * y0 + FD[b, 0, 1, 0] * y1 + FD[b, 0, 2, 0] * y2 + FD[b, 0, 3, 0] * y3
         c1 = FD[b, 0, 1, 1] * y1 + FD[b, 0, 2, 1] * y2 + FD[b, 0, 3, 1] * y3
         c2 = FD[b, 0, 2, 2] * y2 + FD[b, 0, 3, 2] * y3
@@ -887,9 +895,9 @@ def sweep_backward(FD, narrow, y, x, lo, hi):  # pragma: no cover - numba
                 FD[b, 2, 3, 2] * p2 + FD[b, 2, 3, 3] * p3
             )
         x[o] = q0
-        x[o + 1] = q1
-        x[o + 2] = q2
-        x[o + 3] = q3
+        x[o + _U1] = q1
+        x[o + _U2] = q2
+        x[o + _U3] = q3
         p0 = q0
         p1 = q1
         p2 = q2
@@ -905,12 +913,13 @@ def sweep_backward_update(FD, narrow, y, u, v, a, w1, w2, coef, lo, hi):  # prag
     p1 = 0.0
     p2 = 0.0
     p3 = 0.0
-    for b in range(hi, lo - 1, -1):
-        o = 4 * b + 4
+    for k in range(hi - lo + 1):
+        b = np.uint64(hi - k)  # unsigned: no negative-index handling
+        o = b * _U4 + _U4
         y0 = y[o]
-        y1 = y[o + 1]
-        y2 = y[o + 2]
-        y3 = y[o + 3]
+        y1 = y[o + _U1]
+        y2 = y[o + _U2]
+        y3 = y[o + _U3]
         c0 = FD[b, 0, 0, 0] * y0 + FD[b, 0, 1, 0] * y1 + FD[b, 0, 2, 0] * y2 + FD[b, 0, 3, 0] * y3
         c1 = FD[b, 0, 1, 1] * y1 + FD[b, 0, 2, 1] * y2 + FD[b, 0, 3, 1] * y3
         c2 = FD[b, 0, 2, 2] * y2 + FD[b, 0, 3, 2] * y3
@@ -938,33 +947,33 @@ def sweep_backward_update(FD, narrow, y, u, v, a, w1, w2, coef, lo, hi):  # prag
         p2 = q2
         p3 = q3
         an0 = a0 * (q0 - u[o]) - a2 * v[o] - a3 * a[o]
-        an1 = a0 * (q1 - u[o + 1]) - a2 * v[o + 1] - a3 * a[o + 1]
-        an2 = a0 * (q2 - u[o + 2]) - a2 * v[o + 2] - a3 * a[o + 2]
-        an3 = a0 * (q3 - u[o + 3]) - a2 * v[o + 3] - a3 * a[o + 3]
+        an1 = a0 * (q1 - u[o + _U1]) - a2 * v[o + _U1] - a3 * a[o + _U1]
+        an2 = a0 * (q2 - u[o + _U2]) - a2 * v[o + _U2] - a3 * a[o + _U2]
+        an3 = a0 * (q3 - u[o + _U3]) - a2 * v[o + _U3] - a3 * a[o + _U3]
         vn0 = v[o] + a6 * a[o] + a7 * an0
-        vn1 = v[o + 1] + a6 * a[o + 1] + a7 * an1
-        vn2 = v[o + 2] + a6 * a[o + 2] + a7 * an2
-        vn3 = v[o + 3] + a6 * a[o + 3] + a7 * an3
+        vn1 = v[o + _U1] + a6 * a[o + _U1] + a7 * an1
+        vn2 = v[o + _U2] + a6 * a[o + _U2] + a7 * an2
+        vn3 = v[o + _U3] + a6 * a[o + _U3] + a7 * an3
         u[o] = q0
-        u[o + 1] = q1
-        u[o + 2] = q2
-        u[o + 3] = q3
+        u[o + _U1] = q1
+        u[o + _U2] = q2
+        u[o + _U3] = q3
         v[o] = vn0
-        v[o + 1] = vn1
-        v[o + 2] = vn2
-        v[o + 3] = vn3
+        v[o + _U1] = vn1
+        v[o + _U2] = vn2
+        v[o + _U3] = vn3
         a[o] = an0
-        a[o + 1] = an1
-        a[o + 2] = an2
-        a[o + 3] = an3
+        a[o + _U1] = an1
+        a[o + _U2] = an2
+        a[o + _U3] = an3
         w1[o] = a0 * q0 + a2 * vn0 + a3 * an0
-        w1[o + 1] = a0 * q1 + a2 * vn1 + a3 * an1
-        w1[o + 2] = a0 * q2 + a2 * vn2 + a3 * an2
-        w1[o + 3] = a0 * q3 + a2 * vn3 + a3 * an3
+        w1[o + _U1] = a0 * q1 + a2 * vn1 + a3 * an1
+        w1[o + _U2] = a0 * q2 + a2 * vn2 + a3 * an2
+        w1[o + _U3] = a0 * q3 + a2 * vn3 + a3 * an3
         w2[o] = a1 * q0 + a4 * vn0 + a5 * an0
-        w2[o + 1] = a1 * q1 + a4 * vn1 + a5 * an1
-        w2[o + 2] = a1 * q2 + a4 * vn2 + a5 * an2
-        w2[o + 3] = a1 * q3 + a4 * vn3 + a5 * an3
+        w2[o + _U1] = a1 * q1 + a4 * vn1 + a5 * an1
+        w2[o + _U2] = a1 * q2 + a4 * vn2 + a5 * an2
+        w2[o + _U3] = a1 * q3 + a4 * vn3 + a5 * an3
 
 
 @contextmanager
@@ -991,6 +1000,7 @@ def _slp_vectorize():
 @njit(cache=True, fastmath={"contract"})
 def passage_kernel(
     FD,
+    FW,
     narrow,
     TM,
     TC,
@@ -1078,6 +1088,7 @@ def passage_kernel(
     L_w = np.empty((nc, nc))
     y_w = np.empty(nc)
     r_w = np.empty(nc)
+    d_w = np.empty(nc)
     ew = np.zeros(nw, dtype=np.int64)
     eprev = np.full(nw, -2, dtype=np.int64)
     Nw = np.zeros((nw, 4))
@@ -1153,7 +1164,7 @@ def passage_kernel(
                         fx[rail_pos[2 * ew[j] + p]] -= pres[j] * Nw[j, p]
             rhs_full(TM, TC, segs, w1, w2, fx, bs, blo, bhi)
             rhs_narrow(TM, TC, segs, w1, w2, fx, bs, blo, bhi)
-            sweep_forward(FD, narrow, bs, un, blo, bhi, False)
+            sweep_forward(FW, narrow, bs, un, blo, bhi, False)
             for j in range(nw):
                 if cidx[j] < 0 and onr[j]:
                     for p in range(4):
@@ -1188,29 +1199,47 @@ def passage_kernel(
                     for p in range(4):
                         s += Nw[j, p] * u0[rail_pos[b0 + p]]
                 g0[c] = s
-            for c in range(nc):
-                j = wheel_of_c[c]
-                for d in range(c, nc):
-                    jj = wheel_of_c[d]
+            # (unsigned indices below: no negative-index handling in this 210-pair loop)
+            for c_ in range(nc):
+                c = np.uint64(c_)
+                j = np.uint64(wheel_of_c[c])
+                onj = onr[j]
+                chj = chg[j]
+                bj = 2 * ew[j]
+                n0 = Nw[j, 0]
+                n1 = Nw[j, 1]
+                n2 = Nw[j, 2]
+                n3 = Nw[j, 3]
+                for d_ in range(c_, nc):
+                    d = np.uint64(d_)
+                    jj = np.uint64(wheel_of_c[d])
                     s = Hc[c, d]
-                    if onr[j] and onr[jj]:
-                        bj = 2 * ew[j]
+                    if onj and onr[jj]:
                         bk = 2 * ew[jj]
-                        if chg[j] or chg[jj]:
-                            # the pair's 4 × 4 block G[bj + p, bk + q]; beyond the band it is zero
+                        if chj or chg[jj]:
+                            # the pair's 4 × 4 block G[bj + p, bk + q]; beyond the band it is zero.
+                            # Read from the rows of the wheel that stayed in its element (G is
+                            # symmetric): those rows are in cache from earlier steps, the new
+                            # element's rows of the 6 MB table mostly are not.
                             near[c, d] = abs(bk - bj) <= gw + G_PAD - 3
                             if near[c, d]:
-                                for p in range(4):
-                                    col = bk - bj - p + gw + G_PAD
-                                    Gb[c, d, p, 0] = Ginv[bj + p, col]
-                                    Gb[c, d, p, 1] = Ginv[bj + p, col + 1]
-                                    Gb[c, d, p, 2] = Ginv[bj + p, col + 2]
-                                    Gb[c, d, p, 3] = Ginv[bj + p, col + 3]
+                                if chg[jj] and not chj:
+                                    for p in range(4):
+                                        r_ = np.uint64(bj + p)
+                                        col = np.uint64(bk - bj - p + gw + G_PAD)
+                                        Gb[c, d, p, 0] = Ginv[r_, col]
+                                        Gb[c, d, p, 1] = Ginv[r_, col + _U1]
+                                        Gb[c, d, p, 2] = Ginv[r_, col + _U2]
+                                        Gb[c, d, p, 3] = Ginv[r_, col + _U3]
+                                else:
+                                    for q in range(4):
+                                        r_ = np.uint64(bk + q)
+                                        col = np.uint64(bj - bk - q + gw + G_PAD)
+                                        Gb[c, d, 0, q] = Ginv[r_, col]
+                                        Gb[c, d, 1, q] = Ginv[r_, col + _U1]
+                                        Gb[c, d, 2, q] = Ginv[r_, col + _U2]
+                                        Gb[c, d, 3, q] = Ginv[r_, col + _U3]
                         if near[c, d]:
-                            n0 = Nw[j, 0]
-                            n1 = Nw[j, 1]
-                            n2 = Nw[j, 2]
-                            n3 = Nw[j, 3]
                             t0 = n0 * Gb[c, d, 0, 0] + n1 * Gb[c, d, 1, 0] + n2 * Gb[c, d, 2, 0] + n3 * Gb[c, d, 3, 0]
                             t1 = n0 * Gb[c, d, 0, 1] + n1 * Gb[c, d, 1, 1] + n2 * Gb[c, d, 2, 1] + n3 * Gb[c, d, 3, 1]
                             t2 = n0 * Gb[c, d, 0, 2] + n1 * Gb[c, d, 1, 2] + n2 * Gb[c, d, 2, 2] + n3 * Gb[c, d, 3, 2]
@@ -1220,7 +1249,7 @@ def passage_kernel(
                     W[d, c] = s
                 W[c, c] += 1.0 / kH
             if nc > 0:
-                it = solve_contact(W, g0, active, contact_loss, Fc, idx_w, L_w, y_w, r_w)
+                it = solve_contact(W, g0, active, contact_loss, Fc, idx_w, L_w, y_w, r_w, d_w)
                 if it < 0:
                     return 2, step
             # ---- 4. updates ----
@@ -1235,7 +1264,7 @@ def passage_kernel(
             # u = A⁻¹(b − Nᵀ F): the forward sweep of b − Nᵀ F equals that of b (kept in un) before
             # the rearmost contact block, so it restarts there; then the backward sweep and update.
             if rear <= bhi:
-                sweep_forward(FD, narrow, bs, un, rear, bhi, True)
+                sweep_forward(FW, narrow, bs, un, rear, bhi, True)
             sweep_backward_update(FD, narrow, un, u, v, a, w1, w2, coef, blo, bhi)
             for c in range(nc):
                 k = c_veh[c]
@@ -1343,6 +1372,7 @@ class Assembled:
     Hc: np.ndarray  # (n_c, n_c) train compliance at the contact wheelsets
     FD: np.ndarray  # (n_blocks, 3, 4, 4) factor arrays [Dinv_b, E_b, F_b] of the sweeps
     narrow: np.ndarray  # (n_blocks,) int64: bit 0 E_b[:, :2] = 0, bit 1 F_b[:, 2:] = 0 (exact zeros)
+    FW: np.ndarray  # (n_blocks, 2, 4, 4) columns of Dinv_b and E_b for the forward sweep
 
     @property
     def structure(self) -> Structure:
@@ -1485,6 +1515,7 @@ def assembled(model: ModelConfig, dt: float) -> Assembled:
             Hc=Hc,
             FD=FD,
             narrow=_narrow_flags(FD),
+            FW=forward_arrays(FD),
         )
 
     return _cached(_DYN_CACHE, (model, float(dt)), build)
@@ -1675,6 +1706,7 @@ def run_passage(
     margin = float(asm.model.solver.window_margin) if window else -1.0
     kargs = (
         asm.FD,
+        asm.FW,
         asm.narrow,
         sm.TM,
         sm.TC,
