@@ -220,6 +220,53 @@ def block_solve(Dinv, B, y, lo, hi):  # pragma: no cover - numba
             )
 
 
+@njit(cache=True)
+def block_solve_columns(Dinv, B, Y, lo, hi):  # pragma: no cover - numba
+    """:func:`block_solve` of every column of Y (n_pad, m) in place, with the same operations per
+    column (bit for bit the same results), the m columns in the innermost (SIMD) loop."""
+    m = Y.shape[1]
+    t = np.empty((4, m))
+    for b in range(lo, hi + 1):
+        o = 4 * b
+        if b > lo:
+            p = o - 4
+            for i in range(4):
+                for j in range(m):
+                    t[i, j] = Y[o + i, j] - (
+                        B[b, i, 0] * Y[p, j] + B[b, i, 1] * Y[p + 1, j] + B[b, i, 2] * Y[p + 2, j] + B[b, i, 3] * Y[p + 3, j]
+                    )
+        else:
+            for i in range(4):
+                for j in range(m):
+                    t[i, j] = Y[o + i, j]
+        for i in range(4):
+            for j in range(m):
+                Y[o + i, j] = (
+                    Dinv[b, i, 0] * t[0, j] + Dinv[b, i, 1] * t[1, j] + Dinv[b, i, 2] * t[2, j] + Dinv[b, i, 3] * t[3, j]
+                )
+    for b in range(hi, lo - 1, -1):
+        o = 4 * b
+        if b < hi:
+            q = o + 4
+            for i in range(4):
+                for j in range(m):
+                    t[i, j] = Y[o + i, j] - (
+                        B[b + 1, 0, i] * Y[q, j]
+                        + B[b + 1, 1, i] * Y[q + 1, j]
+                        + B[b + 1, 2, i] * Y[q + 2, j]
+                        + B[b + 1, 3, i] * Y[q + 3, j]
+                    )
+        else:
+            for i in range(4):
+                for j in range(m):
+                    t[i, j] = Y[o + i, j]
+        for i in range(4):
+            for j in range(m):
+                Y[o + i, j] = (
+                    Dinv[b, 0, i] * t[0, j] + Dinv[b, 1, i] * t[1, j] + Dinv[b, 2, i] * t[2, j] + Dinv[b, 3, i] * t[3, j]
+                )
+
+
 def fast_factor_arrays(Dinv: np.ndarray, B: np.ndarray) -> np.ndarray:
     """FD (nb, 3, 4, 4) = [Dinv_b, E_b = Dinv_b B_b, F_b = Dinv_bᵀ B_{b+1}ᵀ] of the sweeps."""
     FD = np.zeros((Dinv.shape[0], 3, 4, 4))
@@ -1588,14 +1635,11 @@ def static_equilibrium(sm: StaticModel, x_w: np.ndarray, r_w: np.ndarray) -> dic
     npad = sm.layout.n_blocks * BS
     nb = sm.layout.n_blocks
     cols = np.zeros((nw, npad))
-    Z = np.zeros((npad, nw))
     for j in range(nw):
         if on[j]:
-            d = sm.rail_pos[2 * e[j] : 2 * e[j] + 4]
-            cols[j, d] = N[j]
-            z = cols[j].copy()
-            block_solve(sm.K_Dinv, sm.K_B, z, 0, nb - 1)
-            Z[:, j] = z
+            cols[j, sm.rail_pos[2 * e[j] : 2 * e[j] + 4]] = N[j]
+    Z = np.ascontiguousarray(cols.T)  # (npad, nw): column j = K_s⁻¹ N_jᵀ (zero for a wheel off the rail)
+    block_solve_columns(sm.K_Dinv, sm.K_B, Z, 0, nb - 1)
     Gs = cols @ Z  # (nw, nw) static rail compliance at the wheels
     ci = tr.contact_index
     cw = np.flatnonzero(ci >= 0)
