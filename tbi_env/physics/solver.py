@@ -31,6 +31,16 @@ the backward sweep of step 2 runs only from the window front down to the rearmos
 the coupling terms as a chain of fused multiply-adds (shorter latency): results equal the earlier
 kernel to rounding (≈ 1e-12 relative in contact forces).
 
+Implementation notes (speed, H7): the hot loops index with unsigned integers (numba adds a
+negative-index test per access for signed ones that LLVM cannot remove when the loop bound is a
+run-time value: ~20 % of a backward sweep); the forward sweep reads Dinv_b and E_b stored by
+columns (:func:`forward_arrays`) so that ``Dinv_b src_b`` is SIMD work off the recurrence; the
+contact matrix is assembled from a zero-padded band (no per-entry bounds tests, pairs beyond the
+band skipped: exact zeros), reading a pair's block from the rows of the wheel that kept its
+element (in cache); the contact solve is a right-looking Cholesky without per-step allocations;
+the train's contact-free response is ``q + (A_v⁻¹M_v) w1 + (A_v⁻¹C_v) w2`` with hoisted w1, w2.
+Results equal the H6 kernel to rounding (contact force ≤ 1e-11, car body ≤ 1e-9 relative).
+
 This is exactly the coupled Newmark step of the full system (the parity test checks it against the
 sparse re-assemble-and-solve baseline in :mod:`tbi_env.physics.reference`).
 """
@@ -331,8 +341,9 @@ def _chol_solve_small(W, idx, m, g, out, Lm, y, col, rd):  # pragma: no cover - 
             col[i] = lij
         for i in range(j + _U1, um):
             lij = col[i]
-            for k in range(j + _U1, i + _U1):
-                Lm[i, k] -= lij * col[k]
+            if lij != 0.0:  # wheels beyond the compliance band of different vehicles: exact zeros
+                for k in range(j + _U1, i + _U1):
+                    Lm[i, k] -= lij * col[k]
     # forward substitution L z = g (z in y), column by column
     for j in range(um):
         zj = y[j] * rd[j]
