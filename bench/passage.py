@@ -5,7 +5,9 @@ only) and at the default dt, against the
 straightforward sparse re-assemble-and-solve Newmark baseline (``tbi_env.physics.reference``) in
 the same run, and prints JSON: seconds per passage (best of ``--repeat`` after a warm-up that
 also fills the (model, dt) cache), steps, the speed ratio, the parity of the two (max relative
-difference of the contact forces and mid-span accelerations) and the peak memory.
+difference of the contact forces and mid-span accelerations), the per-call overhead of
+``simulate`` around the kernel at 1 ms (and the part of it spent generating and sampling the
+irregularity) and the peak memory.
 
     python bench/passage.py                 # full baseline passage at 1 ms, extrapolated at the default dt
     python bench/passage.py --baseline-steps 500   # quicker: baseline timed on its first 500 steps
@@ -102,6 +104,22 @@ def main() -> int:
     )
     out["kernel_only_1ms_s"] = wall
     out["kernel_only_1ms_cpu_s"] = cpu
+    out["kernel_only_1ms_us_per_step"] = 1e6 * cpu / n
+    # per-call overhead of simulate around the kernel at 1 ms, and the part of it that generates and
+    # samples the irregularity (tbi_env.physics.irregularity: FFT and cubic spline)
+    out["simulate_overhead_1ms_cpu_s"] = rows["dt_1ms"]["fast_cpu_s"] - cpu
+    from tbi_env.physics.irregularity import generate as _generate
+
+    def _profile():
+        import math
+
+        dx = min(api.PROFILE_DX_MAX, band[0] / api.PROFILE_POINTS_PER_WAVELENGTH)
+        x0p = math.floor((float(x0w.min()) - 1.0) / dx) * dx
+        length = (float(x0w.max() + speed * n * 0.001) + 1.0) - x0p
+        p = _generate("german-low", length=length, dx=dx, band=band, rng=np.random.default_rng(args.seed), x0=x0p)
+        return p(x0w[None, :] + speed * (np.arange(n + 1) * 0.001)[:, None])
+
+    out["irregularity_generation_1ms_cpu_s"] = _time(_profile, args.repeat)[1]
     # baseline, same inputs (the irregularity under the wheels of the fast run)
     for label in ("dt_1ms", "dt_default"):
         row = rows[label]
