@@ -319,7 +319,10 @@ def _chol_solve_small(W, idx, m, g, out, Lm, y, col, rd):  # pragma: no cover - 
     Right-looking (outer-product) order: after each column of the factor, the trailing rows are
     updated by independent, contiguous multiply-adds (the row-by-row inner-product form is a chain
     of dependent operations, slow for this latency-bound small solve); the triangular solves
-    likewise. Each entry accumulates its terms in the same order as the inner-product form.
+    likewise. Factor entries accumulate their terms in the same order as the inner-product form
+    (the back substitution in reverse order), scaled by the reciprocal of the diagonal; updates by
+    an exact-zero factor entry (wheels of different vehicles beyond the compliance band) are
+    skipped, which changes no sum.
     """
     um = np.uint64(m)
     for i in range(um):
@@ -341,7 +344,7 @@ def _chol_solve_small(W, idx, m, g, out, Lm, y, col, rd):  # pragma: no cover - 
             col[i] = lij
         for i in range(j + _U1, um):
             lij = col[i]
-            if lij != 0.0:  # wheels beyond the compliance band of different vehicles: exact zeros
+            if lij != 0.0:  # an exact zero: subtracting 0 · x changes nothing
                 for k in range(j + _U1, i + _U1):
                     Lm[i, k] -= lij * col[k]
     # forward substitution L z = g (z in y), column by column
