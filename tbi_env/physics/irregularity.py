@@ -53,7 +53,8 @@ Interpolation
 -------------
 :meth:`Profile.__call__` uses the cubic interpolating spline with not-a-knot ends
 (``scipy.interpolate.CubicSpline``, identical to ``make_interp_spline(k=3)``), built once per
-Profile on first call and evaluated on the uniform grid by a compiled loop (~10 ns per point).
+Profile on first call — on a uniform grid by a compiled Thomas solve of the same not-a-knot system (scipy's
+coefficients to rounding, ~10x faster) — and evaluated by a compiled loop (~10 ns per point).
 For one cosine of wavelength λ sampled at dx the maximum error relative to its amplitude is
 ≈ (2π dx/λ)⁴/384 away from the ends. Measured: 1.0 at λ/dx = 2 (the Nyquist line is not
 recoverable), 2.8e-2 at 4, 1.1e-3 at 8, 4.5e-4 at 10, 2.6e-5 at 20, 1.6e-6 at 40; about ten times
@@ -157,6 +158,59 @@ def _eval_cubic_uniform(xq, x, h, c, out):  # pragma: no cover - compiled
             i = n1
         t = xq[j] - x[i]
         out[j] = ((c[0, i] * t + c[1, i]) * t + c[2, i]) * t + c[3, i]
+
+
+@njit(cache=True)
+def _not_a_knot_uniform(y, h, c):  # pragma: no cover - compiled
+    """Coefficients of the not-a-knot cubic interpolant of y on a uniform grid of spacing h.
+
+    The same system as ``scipy.interpolate.CubicSpline(bc_type="not-a-knot")`` for equal spacing, for the
+    knot slopes s (n,): rows ``s0 + 2 s1 = (5 m0 + m1)/2``, ``s[i-1] + 4 s[i] + s[i+1] = 3 (m[i-1] + m[i])``,
+    ``2 s[n-2] + s[n-1] = (m[n-3] + 5 m[n-2])/2`` (m the n-1 secant slopes), solved by the Thomas algorithm
+    after eliminating the super-diagonal 2 of the first row with the second row (and the sub-diagonal 2 of
+    the last with the one before), which leaves a diagonally dominant tridiagonal system. Writes
+    c (4, n-1): PPoly coefficients in scipy's order. y (n,) [m], n >= 4; h [m].
+    """
+    n = y.size
+    m = np.empty(n - 1)
+    for i in range(n - 1):
+        m[i] = (y[i + 1] - y[i]) / h
+    rhs = np.empty(n)
+    for i in range(1, n - 1):
+        rhs[i] = 3.0 * (m[i - 1] + m[i])
+    r0 = 0.5 * (5.0 * m[0] + m[1])
+    rl = 0.5 * (m[n - 3] + 5.0 * m[n - 2])
+    # tridiagonal (a sub, b diag, d super); row 0 := row0 - 2 row1... instead combine: row 1 - row 0 gives
+    # 2 s1 + s2 = rhs1 - r0 with s0 = r0 - 2 s1 substituted back at the end; same at the far end.
+    # Unknowns s1 .. s[n-2] (n-2 of them): first row (2, 1), interior (1, 4, 1), last row (1, 2).
+    k = n - 2
+    cp = np.empty(k)
+    dp = np.empty(k)
+    # row for s1: (4 - 2) s1 + s2 = rhs1 - r0
+    b = 2.0
+    cp[0] = 1.0 / b
+    dp[0] = (rhs[1] - r0) / b
+    for j in range(1, k):
+        i = j + 1  # knot index
+        if j == k - 1:  # row for s[n-2]: s[n-3] + (4 - 2) s[n-2] = rhs[n-2] - rl
+            bj, rj = 2.0, rhs[i] - rl
+        else:
+            bj, rj = 4.0, rhs[i]
+        den = bj - cp[j - 1]
+        cp[j] = 1.0 / den
+        dp[j] = (rj - dp[j - 1]) / den
+    sl = np.empty(n)
+    sl[k] = dp[k - 1]
+    for j in range(k - 2, -1, -1):
+        sl[j + 1] = dp[j] - cp[j] * sl[j + 2]
+    sl[0] = r0 - 2.0 * sl[1]
+    sl[n - 1] = rl - 2.0 * sl[n - 2]
+    for i in range(n - 1):
+        t = (sl[i] + sl[i + 1] - 2.0 * m[i]) / h
+        c[0, i] = t / h
+        c[1, i] = (m[i] - sl[i]) / h - t
+        c[2, i] = sl[i]
+        c[3, i] = y[i]
 
 
 # --------------------------------------------------------------------------------------------
@@ -316,6 +370,16 @@ class Profile:
         return CubicSpline(self.x, self.r, axis=-1, bc_type="not-a-knot")
 
     @cached_property
+    def _uniform_coefficients(self) -> np.ndarray:
+        """(4, n-1) not-a-knot coefficients of a single uniform-grid sample, compiled (scipy's values to
+        rounding, ~10x faster than building the CubicSpline); scipy's for fewer than 4 knots."""
+        if self.x.size < 4:
+            return self._spline.c
+        c = np.empty((4, self.x.size - 1))
+        _not_a_knot_uniform(np.ascontiguousarray(self.r, dtype=np.float64), float(self.dx), c)
+        return c
+
+    @cached_property
     def _uniform(self) -> bool:
         d = np.diff(self.x)
         return bool(np.max(np.abs(d - self.dx)) <= 1e-9 * self.dx)
@@ -337,7 +401,7 @@ class Profile:
         xq = np.clip(xq, lo, hi)
         if self.r.ndim == 1 and self._uniform:  # fast path: one compiled loop, ~10 ns per point
             out = np.empty(xq.size)
-            _eval_cubic_uniform(xq.ravel(), self.x, self.dx, self._spline.c, out)
+            _eval_cubic_uniform(xq.ravel(), self.x, self.dx, self._uniform_coefficients, out)
             out = out.reshape(xq.shape)
         else:
             out = self._spline(xq)

@@ -382,3 +382,26 @@ def test_profile__validates_its_arrays():
         Profile(x=np.arange(5.0), r=np.array([0.0, np.nan, 0.0, 0.0, 0.0]))
     with pytest.raises(TypeError, match=r"profile must be a Profile"):
         band_rms(np.zeros(10), [(1.0, 5.0)])
+
+
+@pytest.mark.parametrize("n", [4, 5, 7, 200, 5000])
+def test_not_a_knot_uniform__equals_scipy_and_reproduces_cubics(n):
+    """The compiled not-a-knot construction against scipy's CubicSpline (independent: banded LAPACK solve),
+    and exactness on a cubic (not-a-knot interpolation reproduces every cubic)."""
+    from scipy.interpolate import CubicSpline
+
+    from tbi_env.physics.irregularity import _not_a_knot_uniform
+
+    h = 0.37
+    x = 2.0 + h * np.arange(n)
+    y = rng(40 + n).normal(size=n)
+    c = np.empty((4, n - 1))
+    _not_a_knot_uniform(y, h, c)
+    ref = CubicSpline(x, y, bc_type="not-a-knot").c
+    np.testing.assert_allclose(c, ref, rtol=0, atol=1e-11 * np.abs(ref).max())
+    xc = (x - x[0]) / (h * n)  # in [0, 1)
+    yc = 1.0 - 2.0 * xc + 3.0 * xc**2 - 0.7 * xc**3
+    p = Profile(x=x, r=yc)
+    xq = rng(41).uniform(x[0], x[-1], 100)
+    tq = (xq - x[0]) / (h * n)
+    np.testing.assert_allclose(p(xq), 1.0 - 2.0 * tq + 3.0 * tq**2 - 0.7 * tq**3, rtol=0, atol=1e-12)
