@@ -228,7 +228,7 @@ def separation(summaries: Sequence[PolicySummary], against: Sequence[str] = ("do
     ``against`` (the strict criterion: no overlap, ignoring the pairing of scenarios).
 
     Returns one dict per (policy, reference): ``gap`` is the policy's lower CI bound minus the reference's upper
-    bound (> 0: separated).
+    bound (> 0: ``separated``); ``verdict`` is ``"above"``, ``"below"`` (entirely below) or ``"overlapping"``.
     """
     by = {s.policy: s for s in summaries}
     names = [s.policy for s in summaries if s.policy not in against] if policies is None else list(policies)
@@ -237,7 +237,10 @@ def separation(summaries: Sequence[PolicySummary], against: Sequence[str] = ("do
         for a in against:
             if p in by and a in by:
                 gap = by[p].mean_return.low - by[a].mean_return.high
+                below = by[p].mean_return.high < by[a].mean_return.low
+                verdict = "above" if gap > 0 else ("below" if below else "overlapping")
                 out.append({"policy": p, "against": a, "gap": float(gap), "separated": bool(gap > 0),
+                            "verdict": verdict,
                             "policy_ci": [by[p].mean_return.low, by[p].mean_return.high],
                             "against_ci": [by[a].mean_return.low, by[a].mean_return.high]})
     return out
@@ -247,10 +250,10 @@ def format_separation(rows: Sequence[Mapping[str, Any]]) -> str:
     """One line per (policy, reference) of :func:`separation`."""
     lines = []
     for r in rows:
-        verdict = "separated" if r["separated"] else "overlapping"
-        lines.append(f"- {r['policy']} vs {r['against']}: marginal 95 % CIs {verdict} "
-                     f"(lower bound {r['policy_ci'][0]:.3f} vs upper bound {r['against_ci'][1]:.3f}, "
-                     f"gap {r['gap']:+.3f})")
+        text = {"above": "entirely above", "below": "entirely below", "overlapping": "overlapping"}[r["verdict"]]
+        lines.append(f"- {r['policy']} vs {r['against']}: marginal 95 % CI {text} "
+                     f"([{r['policy_ci'][0]:.3f}, {r['policy_ci'][1]:.3f}] vs "
+                     f"[{r['against_ci'][0]:.3f}, {r['against_ci'][1]:.3f}]; gap {r['gap']:+.3f})")
     return "\n".join(lines)
 
 

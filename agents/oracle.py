@@ -27,7 +27,10 @@ hours per scenario. The oracle uses the **linearity of the contact-preserving sy
    remaining bound can win. The result is then *proven* optimal over all ``3**n`` actions
    (``proven=True``); if the cap ``max_full_solves`` is hit first it is the best found (``proven=False``,
    reported by the benchmark) — this happens when most actions lose contact, because the wheel-jump
-   penalty grows with the lift height, which only a full solve gives, so the bound is loose there.
+   penalty grows with the lift height, which only a full solve gives, so the bound is loose there. A
+   capped search also fully solves the all-leave action if it has not yet (one solve beyond the cap), so
+   the oracle is never worse than do-nothing (version 3; version 2 lost to do-nothing on 1 of 200 test
+   scenarios, by 0.43).
 4. **Verification.** The chosen action is re-solved with the full nonlinear solver on exactly the profile
    ``env.step`` passes to the solver (``passage_profile(action)``), and the superposition error (linear
    prediction vs full solve) of its reward is recorded. The benchmark then
@@ -54,7 +57,7 @@ import numpy as np
 
 from tbi_env.physics.results import HISTORY_FIELDS as _HIST_KEYS
 
-ORACLE_VERSION = 2
+ORACLE_VERSION = 3
 """Version of the oracle's search (part of the benchmark's cache key)."""
 
 __all__ = [
@@ -430,8 +433,9 @@ def oracle_search(env, *, max_full_solves: int = 64, log=None) -> OracleResult:
     def profile_of(a):  # exactly the profile env.step passes to the solver
         return _passage_profile(u, a)
 
+    leave = np.flatnonzero(~actions.any(axis=1))  # the all-leave action (do-nothing)
     sel = select_best(lin, lost, ub, lambda i: _full_solve_reward(env, profile_of(actions[i]), actions[i])[0],
-                      max_full_solves=max_full_solves)
+                      max_full_solves=max_full_solves, always=leave)
     best_i, full_rewards, n_full, proven = sel["index"], sel["full_rewards"], sel["n_full_solves"], sel["proven"]
     a_best = tuple(int(x) for x in actions[best_i])
     if best_i in full_rewards:
@@ -460,7 +464,9 @@ def oracle_search(env, *, max_full_solves: int = 64, log=None) -> OracleResult:
     )
 
 
-def select_best(lin, lost, upper_bound, full_reward, *, max_full_solves: int = 64) -> dict[str, Any]:
+def select_best(
+    lin, lost, upper_bound, full_reward, *, max_full_solves: int = 64, always: Sequence[int] = ()
+) -> dict[str, Any]:
     """Pick the best candidate from exact linear rewards and bounded contact-losing ones.
 
     Parameters
@@ -476,6 +482,9 @@ def select_best(lin, lost, upper_bound, full_reward, *, max_full_solves: int = 6
         ``full_reward(i) -> float``, the true reward of candidate ``i`` (a full nonlinear solve).
     max_full_solves : int
         Cap on calls of ``full_reward``.
+    always : sequence of int
+        Candidates that are fully solved (beyond the cap) when the cap stopped the search and their bound
+        could still win — the oracle passes the all-leave action, so it is never beaten by do-nothing.
 
     Returns
     -------
@@ -509,6 +518,14 @@ def select_best(lin, lost, upper_bound, full_reward, *, max_full_solves: int = 6
         full[int(i)] = r
         if r > best_r:
             best_i, best_r = int(i), r
+    if not proven:
+        for i in always:
+            i = int(i)
+            if i not in full and lost[i] and ub[i] > best_r:
+                r = float(full_reward(i))
+                full[i] = r
+                if r > best_r:
+                    best_i, best_r = i, r
     if best_i < 0:
         raise RuntimeError("oracle: no candidate could be evaluated (raise max_full_solves)")
     return {"index": best_i, "reward": best_r, "full_rewards": full, "n_full_solves": len(full), "proven": proven}

@@ -571,10 +571,15 @@ def import_runs(
                 recs[(p, r.scenario)] = r
         oracle_results = {int(k): v for k, v in (ref.meta.get("oracle_results") or {}).items()}
         grid = ref.meta.get("grid_search")
+    runs_meta = []
     for d in run_dirs:
         d = Path(d)
         summary = json.loads((d / "summary.json").read_text())
         m = summary["meta"]
+        runs_meta.append({k: m.get(k) for k in ("scenarios", "started_utc", "wall_time_s", "env_source_fingerprint",
+                                                 "machine", "n_workers")} | {"policies": sorted(m["policies"])})
+        if isinstance(runs_meta[-1]["scenarios"], list):
+            runs_meta[-1]["scenarios"] = _ranges(sorted(int(k) for k in runs_meta[-1]["scenarios"]))
         if (
             _canonical_kwargs(m.get("env_kwargs")) != _canonical_kwargs(env_kwargs)
             or m.get("split") != split
@@ -613,7 +618,7 @@ def import_runs(
     missing = [k for (p, k) in recs if p == "oracle" and k not in oracle_results]
     if missing:
         raise ValueError(f"oracle episodes without search statistics: scenarios {missing[:10]}")
-    meta = _generated_meta(0.0, 1) | {"imported_from": [str(d) for d in run_dirs]}
+    meta = _generated_meta(0.0, 1) | {"imported_from": runs_meta}
     log(f"reference: {len(recs)} records")
     return write_reference(
         list(recs.values()),

@@ -92,7 +92,8 @@ def test_benchmark_cli__handful_of_scenarios(tmp_path, fast_env_kwargs, capsys):
     assert {(r["policy"], r["against"]) for r in sep} == {(p, a) for p in ["random", "threshold", "threshold-tuned"]
                                                           for a in ["do-nothing", "treat-everything"]}
     for r in sep:
-        assert r["separated"] == (r["policy_ci"][0] > r["against_ci"][1])
+        assert r["separated"] == (r["policy_ci"][0] > r["against_ci"][1]) == (r["verdict"] == "above")
+        assert (r["verdict"] == "below") == (r["policy_ci"][1] < r["against_ci"][0])
     # the oracle is the best policy on every scenario
     ret = {}
     for d in data:

@@ -68,3 +68,29 @@ def test_select_best__cap_reported_and_all_lost_case():
     assert sel["index"] == 2 and sel["proven"]
     with pytest.raises(RuntimeError, match="no candidate"):
         select_best(true, lost, true, lambda i: true[i], max_full_solves=0)
+
+
+def test_select_best__capped_search_still_solves_the_always_candidates():
+    """With the cap hit, the 'always' candidates (the oracle passes do-nothing) are solved beyond the cap
+    when their bound can still win; not when the search was complete (proven) or the bound cannot win."""
+    from agents.oracle import select_best
+
+    lin = np.array([-5.0, -1.0, -2.0, -3.0])  # estimates order 1, 2, 3, 0
+    lost = np.ones(4, dtype=bool)
+    ub = np.full(4, 0.0)
+    true = {0: -0.5, 1: -4.0, 2: -4.5, 3: -6.0}
+    calls = []
+
+    def full(i):
+        calls.append(i)
+        return true[i]
+
+    sel = select_best(lin, lost, ub, full, max_full_solves=2, always=[0])
+    assert calls == [1, 2, 0] and sel["index"] == 0 and sel["reward"] == -0.5 and not sel["proven"]
+    assert sel["n_full_solves"] == 3
+    calls.clear()
+    sel = select_best(lin, lost, ub, full, max_full_solves=2, always=[1])  # already solved: nothing more
+    assert calls == [1, 2] and sel["index"] == 1
+    calls.clear()
+    sel = select_best(lin, lost, ub, full, max_full_solves=10, always=[0])  # complete search: proven
+    assert sel["proven"] and sel["index"] == 0 and sorted(calls) == [0, 1, 2, 3]

@@ -10,6 +10,7 @@ import pytest
 from agents import reference as R
 from agents.benchmark import run_benchmark
 from agents.evaluation import EpisodeRecord
+from agents.oracle import oracle_search
 from tbi_env.envs import scenarios as sc
 
 
@@ -151,3 +152,49 @@ def test_benchmark_uses_a_valid_set_and_rejects_a_stale_one(tmp_path, fast_env_k
         "threshold on test scenario 0" in p for p in stale["meta"]["reference"]["spot_check"]["problems"]
     )
     assert stale["table"] == live["table"]
+# --------------------------------------------------------------------------------------------------
+# The committed reference set of the default environment
+# --------------------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def committed():
+    ref = R.load_reference({}, "test")
+    if ref is None:
+        pytest.fail("no committed reference set for the default env (agents/results); run python -m agents.reference")
+    return ref
+
+
+def test_committed_set__covers_the_benchmark_and_matches_the_current_definitions(committed):
+    n_test = sc.n_scenarios("test")
+    for p in ("do-nothing", "treat-everything", "random", "threshold", "threshold-tuned"):
+        assert committed.scenarios(p) == list(range(n_test)), p
+    assert committed.scenarios("oracle") == list(range(200))
+    assert committed.meta["policies"] == R.policy_definitions({})
+    assert sorted(int(k) for k in committed.meta["oracle_results"]) == list(range(200))
+    # the oracle is never worse than any baseline on its scenarios (it searches a superset of their actions)
+    for k in range(200):
+        o = committed.records["oracle"][k].episode_return
+        assert all(o >= committed.records[p][k].episode_return - 1e-9 for p in ("do-nothing", "treat-everything",
+                                                                             "threshold", "threshold-tuned"))
+
+
+def test_committed_set__reproduces_live(committed):
+    """Three stored episodes per policy (incl. a wheel jump) re-run through env.step: same to rtol 1e-9."""
+    problems = R.spot_check(committed, R.live_policies(committed), n_per_policy=3)
+    assert problems == []
+
+
+def test_committed_set__oracle_search_reproduces_a_stored_choice(committed):
+    """The oracle's search itself (not only its replayed action) on the cheapest stored scenario."""
+    import gymnasium
+
+    res = committed.meta["oracle_results"]
+    k = min((int(s) for s in res if res[s]["proven"] and res[s]["n_full_solves"] == 1),
+            key=lambda s: res[str(s)]["wall_time_s"])
+    env = gymnasium.make("tbi_env/TrackMaintenance-v0")
+    try:
+        env.reset(options={"scenario": k, "split": "test"})
+        found = oracle_search(env)
+    finally:
+        env.close()
+    assert "".join(str(int(a)) for a in found.action) == committed.records["oracle"][k].actions
+    assert found.reward == pytest.approx(committed.records["oracle"][k].episode_return, rel=1e-9)
