@@ -483,7 +483,7 @@ def _use_reference(names, want, *, env_kwargs, split, grid_scenarios, reference_
         log("reference: the stored results do not reproduce with this code; evaluating every policy live")
         info["status"] = "spot check failed"
         return {}, info, ref
-    log(f"reference: {ref.path.name} (computed {info['generated'].get('utc', '?')}); spot check of "
+    log(f"reference: {ref.path.name} (assembled {info['generated'].get('utc', '?')}); spot check of "
         f"{n_checked} stored episodes reproduced to rtol {R.RTOL:g}")
     stored: dict[str, list[EpisodeRecord]] = {}
     for p in usable:
