@@ -280,7 +280,11 @@ def plot_returns(records: Sequence[EpisodeRecord], summaries: Sequence[PolicySum
         ax.errorbar(m.estimate, yi, xerr=[[m.estimate - m.low], [m.high - m.estimate]], fmt="D", color="tab:red",
                     ms=5, capsize=3, lw=1.5, zorder=5)
     ax.set_yticks(y, names)
-    ax.set_xlabel("episode return (red: mean with 95 % bootstrap CI)")
+    lo = min(float(np.min(d)) for d in data)
+    if lo < -50.0:  # a few extreme scenarios would squeeze the bulk and the CIs into a corner
+        ax.set_xscale("symlog", linthresh=2.0, linscale=1.5)
+        ax.set_xlim(right=max(0.0, max(float(np.max(d)) for d in data)) + 0.3)
+    ax.set_xlabel("episode return (red: mean with 95 % bootstrap CI)" + (", symlog axis" if lo < -50.0 else ""))
     ax.set_title("tbi_env/TrackMaintenance-v0 — test scenarios", fontsize=10)
     ax.grid(axis="x", alpha=0.3)
     fig.tight_layout()
