@@ -442,16 +442,7 @@ def oracle_statistics(results: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     }
 
 
-def _oracle_results_from_dir(cache_dir, split: str, scenarios: Sequence[int]) -> dict[int, dict]:
-    out = {}
-    for k in scenarios:
-        hits = sorted(Path(cache_dir).glob(f"{split}_{int(k)}_v*_p0.json"))
-        if hits:
-            out[int(k)] = json.loads(hits[-1].read_text())
-    return out
-
-
-def _use_reference(names, want, *, env_kwargs, split, grid_scenarios, reference_dir, n_workers, log):
+def _use_reference(names, want, *, env_kwargs, split, grid_scenarios, reference_dir, log):
     """Stored records of the reference set for the policies it validly covers; updates ``want`` in place."""
     from agents import reference as R
 
@@ -565,12 +556,11 @@ def run_benchmark(
     ref = None
     if reference:
         stored, ref_info, ref = _use_reference(names, want, env_kwargs=env_kwargs, split=split,
-                                               grid_scenarios=grid_scenarios, reference_dir=reference_dir,
-                                               n_workers=n_workers, log=log)
+                                               grid_scenarios=grid_scenarios, reference_dir=reference_dir, log=log)
     live_names = [p for p in names if want[p]]
     pols, info = build_policies(live_names, ppo, env_kwargs=env_kwargs, grid_scenarios=grid_scenarios,
                                 cache_dir=cache_dir, n_workers=n_workers, log=log)
-    if ref is not None and ref_info.get("status") == "used" and "threshold-tuned" in ref_info["used_for"]:
+    if "threshold-tuned" in ref_info.get("used_for", {}):  # filled only when the set is used
         info.setdefault("grid_search", ref.meta.get("grid_search"))
     ppo_names = [n for n in pols if n not in DEFAULT_POLICIES]
     env = make_eval_env(env_kwargs)
@@ -615,7 +605,7 @@ def run_benchmark(
     if "oracle" in names:
         ores = {} if ref is None else {int(k): v for k, v in (ref.meta.get("oracle_results") or {}).items()}
         if "oracle" in pols:
-            ores.update(_oracle_results_from_dir(pols["oracle"].cache_dir, split, want["oracle"]))
+            ores.update(pols["oracle"].cached_results(pols["oracle"].cache_dir, split, want["oracle"]))
         info["oracle"] = o = oracle_statistics([ores[k] for k in oracle_scenarios if k in ores])
         if o["n"]:
             log(f"oracle: proven optimal on {o['n_proven']}/{o['n']} scenarios over {o['n_candidates']} actions "

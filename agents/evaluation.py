@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import csv
+import io
 import math
 import multiprocessing as mp
 import os
@@ -341,11 +342,22 @@ def _bar(total, progress):
 CSV_FIELDS = tuple(f.name for f in fields(EpisodeRecord))
 
 
+def _open_text(path: Path, mode: str):
+    """Text handle of a CSV file; ``*.gz`` is gzip (written without a time stamp: same records, same bytes)."""
+    import gzip
+
+    if path.suffix != ".gz":
+        return open(path, mode, newline="")
+    if mode == "r":
+        return gzip.open(path, "rt", newline="")
+    return io.TextIOWrapper(gzip.GzipFile(path, "wb", mtime=0, compresslevel=9), newline="")
+
+
 def write_csv(records: Sequence[EpisodeRecord], path) -> Path:
-    """Write per-episode records to CSV (one row per policy and scenario)."""
+    """Write per-episode records to CSV (one row per policy and scenario); gzip-compressed for ``*.gz``."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w", newline="") as fh:
+    with _open_text(path, "w") as fh:
         w = csv.DictWriter(fh, fieldnames=CSV_FIELDS)
         w.writeheader()
         for r in records:
@@ -354,11 +366,11 @@ def write_csv(records: Sequence[EpisodeRecord], path) -> Path:
 
 
 def read_csv(path) -> list[EpisodeRecord]:
-    """Read records written by :func:`write_csv`."""
+    """Read records written by :func:`write_csv` (also ``*.gz``)."""
     types = {f.name: f.type for f in fields(EpisodeRecord)}
     conv = {"str": str, "int": int, "float": float}
     out = []
-    with open(path, newline="") as fh:
+    with _open_text(Path(path), "r") as fh:
         for row in csv.DictReader(fh):
             out.append(EpisodeRecord(**{k: conv[types[k]](v) for k, v in row.items()}))
     return out

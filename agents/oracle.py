@@ -568,6 +568,17 @@ class OraclePolicy:
         p = int(getattr(u, "passage", 0) or 0)
         return self.cache_dir / f"{d['split']}_{int(d['index'])}_v{int(d.get('version', 0))}_p{p}.json"
 
+    @staticmethod
+    def cached_results(cache_dir, split: str, scenarios: Sequence[int]) -> dict[int, dict]:
+        """``{scenario: OracleResult.to_json()}`` of the first passage of ``scenarios`` found in ``cache_dir``
+        (the files :meth:`observe_env` writes; the highest scenario-set version when there are several)."""
+        out = {}
+        for k in scenarios:
+            hits = sorted(Path(cache_dir).glob(f"{split}_{int(k)}_v*_p0.json"))
+            if hits:
+                out[int(k)] = json.loads(hits[-1].read_text())
+        return out
+
     def observe_env(self, env) -> OracleResult:
         """Find (or load from the cache) the best action for the env's current scenario and passage."""
         path = self._cache_path(env)

@@ -43,9 +43,7 @@ from __future__ import annotations
 
 import argparse
 import datetime as _dt
-import gzip
 import hashlib
-import io
 import json
 import math
 import os
@@ -54,13 +52,13 @@ import subprocess
 import sys
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from agents.evaluation import CSV_FIELDS, EpisodeRecord, evaluate_policies, make_eval_env
+from agents.evaluation import EpisodeRecord, evaluate_policies, make_eval_env, read_csv, write_csv
 
 __all__ = [
     "REFERENCE_DIR",
@@ -89,7 +87,7 @@ REFERENCE_POLICIES = ("do-nothing", "treat-everything", "random", "threshold", "
 RTOL = 1e-9
 """Relative tolerance of the spot check on returns, reward terms and peaks (rounding of the solver)."""
 
-_FLOAT_FIELDS = tuple(f.name for f in fields(EpisodeRecord) if f.type == "float" and f.name != "speed_kmh")
+_FLOAT_FIELDS = tuple(f.name for f in fields(EpisodeRecord) if f.type == "float")
 _EXACT_FIELDS = (
     "split",
     "scenario",
@@ -103,6 +101,18 @@ _EXACT_FIELDS = (
 
 def _canonical_kwargs(env_kwargs: Mapping[str, Any] | None) -> str:
     return json.dumps(dict(env_kwargs or {}), sort_keys=True, separators=(",", ":"), default=str)
+
+
+def _same_set(meta: Mapping[str, Any], env_kwargs: Mapping[str, Any] | None, split: str) -> bool:
+    """Whether metadata (of a reference set or a benchmark run) is for these env kwargs and split and the
+    current scenario-set version."""
+    from tbi_env.envs import scenarios as sc
+
+    return (
+        _canonical_kwargs(meta.get("env_kwargs")) == _canonical_kwargs(env_kwargs)
+        and meta.get("split") == split
+        and int(meta.get("scenario_set_version", -1)) == sc.SCENARIO_SET_VERSION
+    )
 
 
 def reference_stem(env_kwargs: Mapping[str, Any] | None = None, split: str = "test") -> str:
@@ -168,7 +178,6 @@ class ReferenceSet:
     records: dict[str, dict[int, EpisodeRecord]]
     meta: dict[str, Any]
     path: Path | None = None
-    notes: list[str] = field(default_factory=list)
 
     @property
     def policies(self) -> list[str]:
@@ -185,19 +194,6 @@ class ReferenceSet:
         missing = [int(k) for k in scenarios if int(k) not in d]
         return have, missing
 
-    def oracle_result(self, scenario: int) -> dict | None:
-        """The oracle's stored search statistics of ``scenario`` (``OracleResult.to_json()``), if any."""
-        return (self.meta.get("oracle_results") or {}).get(str(int(scenario)))
-
-
-def _read_records(path: Path) -> list[EpisodeRecord]:
-    import csv
-
-    types = {f.name: f.type for f in fields(EpisodeRecord)}
-    conv = {"str": str, "int": int, "float": float}
-    with gzip.open(path, "rt", newline="") as fh:
-        return [EpisodeRecord(**{k: conv[types[k]](v) for k, v in row.items()}) for row in csv.DictReader(fh)]
-
 
 def load_reference(
     env_kwargs: Mapping[str, Any] | None = None, split: str = "test", directory=None
@@ -206,8 +202,6 @@ def load_reference(
 
     Raises ``ValueError`` when the files exist but disagree with their name (env kwargs, split, version).
     """
-    from tbi_env.envs import scenarios as sc
-
     d = REFERENCE_DIR if directory is None else Path(directory)
     stem = reference_stem(env_kwargs, split)
     csv_path, meta_path = d / f"{stem}.csv.gz", d / f"{stem}.json"
@@ -218,16 +212,12 @@ def load_reference(
         raise ValueError(
             f"{meta_path}: reference_version {meta.get('reference_version')!r}, expected {REFERENCE_VERSION}"
         )
-    if (
-        _canonical_kwargs(meta.get("env_kwargs")) != _canonical_kwargs(env_kwargs)
-        or meta.get("split") != split
-        or int(meta.get("scenario_set_version", -1)) != sc.SCENARIO_SET_VERSION
-    ):
+    if not _same_set(meta, env_kwargs, split):
         raise ValueError(
             f"{meta_path}: metadata (env_kwargs, split, scenario_set_version) does not match its name"
         )
     records: dict[str, dict[int, EpisodeRecord]] = {}
-    for r in _read_records(csv_path):
+    for r in read_csv(csv_path):
         if r.split != split:
             raise ValueError(f"{csv_path}: a record of split {r.split!r} in the {split!r} set")
         bucket = records.setdefault(r.policy, {})
@@ -249,8 +239,6 @@ def write_reference(
     directory=None,
 ) -> Path:
     """Write a reference set (CSV.gz + JSON); returns the CSV path. Records are sorted by policy, scenario."""
-    import csv
-
     from tbi_env.envs import scenarios as sc
 
     d = REFERENCE_DIR if directory is None else Path(directory)
@@ -263,17 +251,8 @@ def write_reference(
             f"records: policies {sorted(unknown)} are not reference policies {REFERENCE_POLICIES}"
         )
     recs = sorted(records, key=lambda r: (order[r.policy], r.scenario))
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=CSV_FIELDS, lineterminator="\n")
-    w.writeheader()
-    for r in recs:
-        w.writerow(asdict(r))
     csv_path = d / f"{stem}.csv.gz"
-    tmp = csv_path.with_suffix(".tmp")
-    with open(tmp, "wb") as fh:  # mtime=0: the same records give the same bytes
-        with gzip.GzipFile(fileobj=fh, mode="wb", mtime=0, compresslevel=9) as gz:
-            gz.write(buf.getvalue().encode())
-    tmp.replace(csv_path)
+    write_csv(recs, d / f".{stem}.tmp.csv.gz").replace(csv_path)  # atomic: never a half-written set
     meta = {
         "reference_version": REFERENCE_VERSION,
         "env_id": "tbi_env/TrackMaintenance-v0",
@@ -342,7 +321,7 @@ def compare_records(stored: EpisodeRecord, live: EpisodeRecord, rtol: float = RT
     for f in _EXACT_FIELDS:
         if getattr(stored, f) != getattr(live, f):
             bad.append(f"{f}: stored {getattr(stored, f)!r}, live {getattr(live, f)!r}")
-    for f in _FLOAT_FIELDS + ("speed_kmh",):
+    for f in _FLOAT_FIELDS:
         a, b = float(getattr(stored, f)), float(getattr(live, f))
         if not (a == b or abs(a - b) <= rtol * max(abs(a), abs(b), 1e-12)):
             bad.append(f"{f}: stored {a!r}, live {b!r} (rtol {rtol:g})")
@@ -478,7 +457,6 @@ def generate(
     A stored policy whose definition differs from the current one is recomputed from scratch.
     """
     from agents.benchmark import DEFAULT_GRID_SCENARIOS, build_policies
-    from agents.oracle import OracleResult
 
     t0 = time.perf_counter()
     n_grid = DEFAULT_GRID_SCENARIOS if grid_scenarios is None else int(grid_scenarios)
@@ -525,10 +503,7 @@ def generate(
             )
             kept.extend(recs)
             if p == "oracle":
-                for k in ks:
-                    hits = sorted(Path(pols[p].cache_dir).glob(f"{split}_{k}_v*_p0.json"))
-                    if hits:
-                        oracle_results[k] = OracleResult.from_json(json.loads(hits[-1].read_text())).to_json()
+                oracle_results.update(pols[p].cached_results(pols[p].cache_dir, split, ks))
     return write_reference(
         kept,
         env_kwargs=env_kwargs,
@@ -556,9 +531,7 @@ def import_runs(
     current ones, are accepted; the oracle's search statistics are read from ``oracle_dirs`` (its result
     folders). Records already stored are kept (an imported duplicate must be identical).
     """
-    from agents.evaluation import read_csv
-    from agents.oracle import OracleResult
-    from tbi_env.envs import scenarios as sc
+    from agents.oracle import OraclePolicy
 
     defs = policy_definitions(env_kwargs)
     ref = load_reference(env_kwargs, split, directory)
@@ -580,11 +553,7 @@ def import_runs(
                                                  "machine", "n_workers")} | {"policies": sorted(m["policies"])})
         if isinstance(runs_meta[-1]["scenarios"], list):
             runs_meta[-1]["scenarios"] = _ranges(sorted(int(k) for k in runs_meta[-1]["scenarios"]))
-        if (
-            _canonical_kwargs(m.get("env_kwargs")) != _canonical_kwargs(env_kwargs)
-            or m.get("split") != split
-            or int(m.get("scenario_set_version", -1)) != sc.SCENARIO_SET_VERSION
-        ):
+        if not _same_set(m, env_kwargs, split):
             raise ValueError(f"{d}: a run of other env kwargs, split or scenario-set version")
         g = (m.get("policy_info") or {}).get("grid_search")
         if g is not None:
@@ -593,28 +562,20 @@ def import_runs(
                     f"{d}: its grid search chose {g.get('best_params')}, the set has {grid.get('best_params')}"
                 )
             grid = g
-        for r in read_csv(d / "episodes.csv"):
-            if r.policy not in REFERENCE_POLICIES:
-                continue
-            if r.policy != "oracle" and m["policies"].get(r.policy, {}).get("name") != r.policy:
-                raise ValueError(f"{d}: no description of policy {r.policy!r}")
-            if (
-                r.policy in defs
-                and r.policy not in ("threshold-tuned", "oracle")
-                and json.loads(json.dumps(m["policies"][r.policy])) != defs[r.policy]
-            ):
-                raise ValueError(
-                    f"{d}: policy {r.policy!r} was defined differently: {m['policies'][r.policy]}"
-                )
+        run_recs = [r for r in read_csv(d / "episodes.csv") if r.policy in REFERENCE_POLICIES]
+        for p in sorted({r.policy for r in run_recs} - {"oracle"}):
+            if m["policies"].get(p, {}).get("name") != p:
+                raise ValueError(f"{d}: no description of policy {p!r}")
+            if p != "threshold-tuned" and json.loads(json.dumps(m["policies"][p])) != defs[p]:
+                raise ValueError(f"{d}: policy {p!r} was defined differently: {m['policies'][p]}")
+        for r in run_recs:
             old = recs.get((r.policy, r.scenario))
             if old is not None and compare_records(old, r):
                 raise ValueError(f"{d}: {r.policy} on scenario {r.scenario} differs from the stored record")
             recs[(r.policy, r.scenario)] = r
-    for od in oracle_dirs:
-        for f in sorted(Path(od).glob(f"{split}_*_v{sc.SCENARIO_SET_VERSION}_p0.json")):
-            k = int(f.name.split("_")[1])
-            if ("oracle", k) in recs:
-                oracle_results[k] = OracleResult.from_json(json.loads(f.read_text())).to_json()
+    oracle_ks = sorted(k for (p, k) in recs if p == "oracle")
+    for od in oracle_dirs:  # later folders take precedence
+        oracle_results.update(OraclePolicy.cached_results(od, split, oracle_ks))
     missing = [k for (p, k) in recs if p == "oracle" and k not in oracle_results]
     if missing:
         raise ValueError(f"oracle episodes without search statistics: scenarios {missing[:10]}")
