@@ -213,6 +213,14 @@ def make_env_fn(env_kwargs=None, info_keywords=INFO_KEYWORDS, monitor_path=None)
     return _EnvFactory(env_kwargs, info_keywords, monitor_path)
 
 
+def _monitor_path(monitor_dir, name: str) -> str | None:
+    """``<monitor_dir>/<name>`` for a worker's Monitor CSV (the folder created), or None without a folder."""
+    if monitor_dir is None:
+        return None
+    Path(monitor_dir).mkdir(parents=True, exist_ok=True)
+    return str(Path(monitor_dir) / name)
+
+
 def make_vec_env(
     n_envs: int = 2,
     *,
@@ -233,10 +241,7 @@ def make_vec_env(
         raise ValueError(f"n_envs must be an int >= 1, got {n_envs!r}")
     fns = []
     for i in range(n_envs):
-        mpath = None
-        if monitor_dir is not None:
-            Path(monitor_dir).mkdir(parents=True, exist_ok=True)
-            mpath = str(Path(monitor_dir) / f"train_{i}")
+        mpath = _monitor_path(monitor_dir, f"train_{i}")
         fns.append(_EnvFactory(env_kwargs, info_keywords, mpath))
     venv = SubprocVecEnv(fns) if subproc and n_envs > 1 else DummyVecEnv(fns)
     venv.seed(int(seed))
@@ -269,10 +274,7 @@ def make_eval_vec_env(
     share = len(scen) // n_envs
     fns = []
     for i in range(n_envs):
-        mpath = None
-        if monitor_dir is not None:
-            Path(monitor_dir).mkdir(parents=True, exist_ok=True)
-            mpath = str(Path(monitor_dir) / f"eval_{i}")
+        mpath = _monitor_path(monitor_dir, f"eval_{i}")
         fns.append(_EnvFactory(env_kwargs, info_keywords, mpath, scenarios=scen[i * share:(i + 1) * share], split=split))
     return SubprocVecEnv(fns) if subproc and n_envs > 1 else DummyVecEnv(fns)
 
