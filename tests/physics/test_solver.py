@@ -9,6 +9,7 @@ import pytest
 import tbi_env
 from tbi_env.physics import api, solver
 from tbi_env.physics.errors import DivergenceError, UnderResolvedWarning
+from tbi_env.physics.irregularity import generate
 from tbi_env.physics.results import HISTORY_FIELDS as FIELDS
 
 # (speed, band, seed, dt): the third case loses contact (wheel jump) on the small model
@@ -139,3 +140,88 @@ def test_window__matches_full_integration():
     b = solver.run_passage(asm, speed=300 / 3.6, x0w=x0w, n_steps=n, r=r, contact_loss=True, window=False)
     assert _rel(a.contact_force, b.contact_force) < 1e-9
     assert _rel(a.bridge_acceleration, b.bridge_acceleration) < 1e-8
+
+
+def test_window_and_reach__paper_model_irregular_rail_matches_full_sweeps():
+    """Window front edge + contact-only sweeps truncated at ``reach`` vs full sweeps of the whole line."""
+    m = tbi_env.load_model("paper")
+    speed, dt = 300 / 3.6, 0.001
+    asm = solver.assembled(m, dt)
+    x0w, n = api.passage_geometry(m, speed, dt)
+    prof = generate(
+        "german-low", length=600.0, dx=0.05, band=(0.5, 30.0), rng=np.random.default_rng(7), x0=-200.0
+    )
+    r = prof(x0w[None, :] + speed * dt * np.arange(n + 1)[:, None])
+    kw = dict(speed=speed, x0w=x0w, n_steps=n, r=r, contact_loss=True)
+    a = solver.run_passage(asm, window=True, **kw)
+    b = solver.run_passage(asm, window=False, **kw)
+    assert 0 < asm.reach[0] < asm.FD.shape[0] // 2 and 0 < asm.reach[1] < asm.FD.shape[0] // 2  # it truncates
+    assert _rel(a.contact_force, b.contact_force) < 1e-9
+    assert _rel(a.carbody_acceleration, b.carbody_acceleration) < 1e-9
+    assert _rel(a.bridge_acceleration, b.bridge_acceleration) < 1e-8
+    assert _rel(a.rail_acceleration, b.rail_acceleration) < 1e-8
+
+
+@pytest.mark.parametrize("dt", [6e-5, 1e-3, 5e-3])
+def test_sweep_reach__truncated_sweeps_agree_to_rounding(dt):
+    """A backward (forward) sweep started ``reach`` blocks ahead (from zero) equals the full sweep there."""
+    asm = solver.assembled(tbi_env.load_model("paper"), dt)
+    nb = asm.FD.shape[0]
+    rb, rf = (int(x) for x in asm.reach)
+    rng = np.random.default_rng(0)
+    y = rng.standard_normal(4 * nb + 8)
+    full = np.zeros_like(y)
+    solver.sweep_backward.py_func(asm.FD, asm.narrow, y, full, 0, nb - 1)
+    for front in (10, nb // 3, nb // 2):
+        cut = np.zeros_like(y)
+        hi = min(nb - 1, front + rb)
+        solver.sweep_backward.py_func(asm.FD, asm.narrow, y, cut, 0, hi)
+        sl = slice(4, 4 * front + 8)  # blocks 0..front
+        assert np.max(np.abs(cut[sl] - full[sl])) <= 10 * solver.REACH_TOL * np.max(np.abs(full[sl]))
+    # forward: a change of the source at blocks <= front reaches y beyond front + rf by < REACH_TOL
+    src = rng.standard_normal(4 * nb + 8)
+    fa = np.zeros_like(src)
+    fb = np.zeros_like(src)
+    solver.sweep_forward.py_func(asm.FW, asm.narrow, src, fa, 0, nb - 1, False)
+    front = nb // 3
+    src2 = src.copy()
+    src2[4 : 4 * front + 8] += rng.standard_normal(4 * front + 4)
+    solver.sweep_forward.py_func(asm.FW, asm.narrow, src2, fb, 0, nb - 1, False)
+    beyond = slice(4 * (front + rf) + 8, 4 * nb + 4)
+    if front + rf < nb - 1:
+        assert np.max(np.abs(fa[beyond] - fb[beyond])) <= 10 * solver.REACH_TOL * np.max(np.abs(fa))
+
+
+def test_rhs_forward__equals_load_then_forward_sweep_and_matches_generator():
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    m = tbi_env.load_model("paper")
+    asm = solver.assembled(m, 0.001)
+    sm = asm.sm
+    nb = asm.FD.shape[0]
+    rng = np.random.default_rng(1)
+    w1, w2, fx = (rng.standard_normal(4 * nb + 8) for _ in range(3))
+    for v in (w1, w2, fx):  # padding slots and ghosts hold zeros in the kernel
+        v[:4] = v[-4:] = 0.0
+        v[4:-4][sm.layout.pad] = 0.0
+    bs = np.zeros_like(w1)
+    y = np.zeros_like(w1)
+    lo, hi = 3, nb - 5
+    solver.rhs_forward(sm.TM, sm.TC, sm.segs, asm.FW, asm.narrow, w1, w2, fx, bs, y, lo, hi)
+    # independent: the sparse M and C of the structure in the padded block layout
+    st = sm.structure
+    pos = sm.layout.pos + 4
+    ref = fx.copy()
+    ref[pos] += st.M @ w1[pos] + st.C @ w2[pos]
+    blk = slice(4 * lo + 4, 4 * hi + 8)
+    # rows next to lo read w of block lo-1: ref includes them too (the kernel's load is not truncated)
+    assert np.max(np.abs(bs[blk] - ref[blk])) <= 1e-12 * np.max(np.abs(ref[blk]))
+    y2 = np.zeros_like(w1)
+    solver.sweep_forward.py_func(asm.FW, asm.narrow, bs, y2, lo, hi, False)
+    # the fused sweep is the plain one (the interpreted reference rounds without fused multiply-adds)
+    assert np.max(np.abs(y[blk] - y2[blk])) <= 1e-12 * np.max(np.abs(y2[blk]))
+    root = Path(__file__).resolve().parents[2]
+    gen = subprocess.run([sys.executable, str(root / "scripts" / "generate_rhs_forward.py"), "--check"])
+    assert gen.returncode == 0, "solver.rhs_forward differs from scripts/generate_rhs_forward.py"
