@@ -7,7 +7,8 @@ the same run, and prints JSON: seconds per passage (best of ``--repeat`` after a
 also fills the (model, dt) cache), steps, the speed ratio, the parity of the two (max relative
 difference of the contact forces and mid-span accelerations), the per-call overhead of
 ``simulate`` around the kernel at 1 ms (and the part of it spent generating and sampling the
-irregularity) and the peak memory.
+irregularity) and the peak memory (of this process, whose kernel comes from numba's on-disk cache,
+and, separately, of a first call in a fresh process, which compiles the kernel if the cache is empty).
 
     python bench/passage.py                 # full baseline passage at 1 ms, extrapolated at the default dt
     python bench/passage.py --baseline-steps 500   # quicker: baseline timed on its first 500 steps
@@ -25,6 +26,8 @@ for _v in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_
 import argparse  # noqa: E402
 import json  # noqa: E402
 import resource  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
 import time  # noqa: E402
 import warnings  # noqa: E402
 
@@ -76,8 +79,21 @@ def main() -> int:
     def fast(dt):
         return tbi_env.simulate(speed_kmh=args.speed, band=band, seed=args.seed, model=model, dt=dt)
 
+    # A first call in a separate process compiles the kernel into numba's on-disk cache if it is empty
+    # (LLVM's compile peak is not a passage's memory): its peak RSS is reported on its own.
+    probe = (
+        "import resource, time, warnings; warnings.simplefilter('ignore'); import tbi_env; "
+        "t = time.perf_counter(); "
+        f"tbi_env.simulate(speed_kmh={args.speed!r}, band={band!r}, seed={args.seed!r}, "
+        f"model={args.model!r}, dt=0.001); "
+        "print(time.perf_counter() - t, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0)"
+    )
+    first = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
+    t_first, rss_first = (float(v) for v in first.stdout.split()[-2:])
+    out["first_process_call_s"] = t_first  # includes compiling the kernel when numba's cache was empty
+    out["first_process_peak_rss_mb"] = rss_first
     t0 = time.perf_counter()
-    fast(0.001)  # compile + assemble + factorise (cached afterwards)
+    fast(0.001)  # cache load + assemble + factorise (cached afterwards)
     out["first_call_s"] = time.perf_counter() - t0
     rows = {}
     for label, dt in (("dt_1ms", 0.001), ("dt_5e-4", 5e-4), ("dt_default", api.DEFAULT_DT)):
