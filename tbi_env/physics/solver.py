@@ -52,6 +52,10 @@ sweep of ``b`` stands. A moving rear edge of the window was tried again and is u
 an inconsistent boundary; paper model at dt = 6.25e-5 s diverged at 0.6 s). A consistent cut (the
 line 60 m behind the bridge start held at rest once the rear wheelset is on the bridge, the kept part
 solved with its own factor's rows) is stable but gained nothing measurable (90.9 vs 90.5 ms): not kept.
+
+This is the coupled Newmark step of the full system (to rounding: the window and the reach only drop
+couplings below rounding; the parity test checks it against the sparse re-assemble-and-solve
+baseline in :mod:`tbi_env.physics.reference`).
 """
 
 from __future__ import annotations
