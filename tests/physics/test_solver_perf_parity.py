@@ -23,6 +23,34 @@ def _rel(a, b):
     return float(np.max(np.abs(a - b)) / max(np.max(np.abs(b)), 1e-300))
 
 
+def _rough_passage(model, dt, speed_kmh, band, travel_m, seed, contact_loss):
+    """Fast kernel and sparse baseline over the first ``travel_m`` [m] of a passage on a rough rail
+    (twice german-high: wheels jump at 380 km/h). Returns (fast, ref, front wheel x at the end [m])."""
+    speed = speed_kmh / 3.6
+    x0w, n = api.passage_geometry(model, speed, dt)
+    n = min(n, int(np.ceil(travel_m / (speed * dt))))
+    x_lo = float(x0w.min()) - 1.0
+    prof = generate(
+        "german-high",
+        length=float(x0w.max() + speed * n * dt) + 1.0 - x_lo,
+        dx=0.02,
+        band=band,
+        rng=np.random.default_rng(seed),
+        x0=x_lo,
+    )
+    r = prof(x0w[None, :] + speed * (np.arange(n + 1) * dt)[:, None]) * 2.0
+    asm = solver.assembled(model, dt)
+    fast = solver.run_passage(asm, speed=speed, x0w=x0w, n_steps=n, r=r, contact_loss=contact_loss)
+    ref = reference_passage(model, dt=dt, speed=speed, x0w=x0w, n_steps=n, r=r, contact_loss=contact_loss)
+    return fast, ref, float(x0w.max() + speed * n * dt)
+
+
+def _assert_parity(fast, ref):
+    for f in FIELDS:
+        tol = 1e-7 if f == "carbody_acceleration" else 1e-8
+        assert _rel(getattr(fast, f), getattr(ref, f)) < tol, f
+
+
 def _reduced_paper():
     """The paper model cut to 2 vehicles on 2 × 40 m spans (same element, bed, vehicle, dt)."""
     m = api.load_model("paper")
@@ -52,28 +80,10 @@ def test_block_kinds__both_paths_present(name):
 def test_parity__reduced_paper_model_against_sparse_baseline(speed_kmh, band, contact_loss):
     """Front wheelset from 20 m before the bridge onto span 2 (embankment, abutment, bridge blocks)."""
     model = _reduced_paper()
-    dt = 0.001
-    speed = speed_kmh / 3.6
-    x0w, n = api.passage_geometry(model, speed, dt)
-    n = min(n, int(np.ceil(65.0 / (speed * dt))))  # front wheelset 20 m before the bridge -> on span 2
-    rng = np.random.default_rng(5)
-    x_lo = float(x0w.min()) - 1.0
-    prof = generate(
-        "german-high",
-        length=float(x0w.max() + speed * n * dt) + 1.0 - x_lo,
-        dx=0.02,
-        band=band,
-        rng=rng,
-        x0=x_lo,
-    )
-    r = prof(x0w[None, :] + speed * (np.arange(n + 1) * dt)[:, None]) * 2.0  # rough: wheels jump at 380 km/h
-    asm = solver.assembled(model, dt)
-    fast = solver.run_passage(asm, speed=speed, x0w=x0w, n_steps=n, r=r, contact_loss=contact_loss)
-    ref = reference_passage(model, dt=dt, speed=speed, x0w=x0w, n_steps=n, r=r, contact_loss=contact_loss)
-    assert float(x0w.max() + speed * n * dt) > model.bridge.spans[0].length  # reached span 2
-    for f in FIELDS:
-        tol = 1e-7 if f == "carbody_acceleration" else 1e-8
-        assert _rel(getattr(fast, f), getattr(ref, f)) < tol, f
+    # front wheelset 20 m before the bridge -> on span 2
+    fast, ref, front = _rough_passage(model, 0.001, speed_kmh, band, 65.0, 5, contact_loss)
+    assert front > model.bridge.spans[0].length  # reached span 2
+    _assert_parity(fast, ref)
     if contact_loss and speed_kmh > 350:
         assert np.any(fast.contact_force == 0.0)  # the flight (contact-set) path is exercised
 
@@ -101,29 +111,13 @@ def test_parity__wheel_pairs_beyond_the_compliance_band():
     the kernel skips the far wheel pairs (exact zeros); rough rail at 380 km/h so that wheels also fly."""
     model = _reduced_paper()
     dt = 5e-4
-    speed = 380.0 / 3.6
     asm = solver.assembled(model, dt)
     w = (asm.Ginv.shape[1] - 1 - 2 * solver.G_PAD) // 2
     # far pairs exist: wheel distance in rail DOFs (2 per 0.5 m node) beyond the band
     assert 2.0 * model.train_wheel_span / model.solver.element_length > w + 6
-    x0w, n = api.passage_geometry(model, speed, dt)
-    n = min(n, int(np.ceil(45.0 / (speed * dt))))  # front wheelset from 20 m before the bridge to 25 m on it
-    rng = np.random.default_rng(11)
-    x_lo = float(x0w.min()) - 1.0
-    prof = generate(
-        "german-high",
-        length=float(x0w.max() + speed * n * dt) + 1.0 - x_lo,
-        dx=0.02,
-        band=(0.3, 30.0),
-        rng=rng,
-        x0=x_lo,
-    )
-    r = prof(x0w[None, :] + speed * (np.arange(n + 1) * dt)[:, None]) * 2.0
-    fast = solver.run_passage(asm, speed=speed, x0w=x0w, n_steps=n, r=r, contact_loss=True)
-    ref = reference_passage(model, dt=dt, speed=speed, x0w=x0w, n_steps=n, r=r, contact_loss=True)
-    for f in FIELDS:
-        tol = 1e-7 if f == "carbody_acceleration" else 1e-8
-        assert _rel(getattr(fast, f), getattr(ref, f)) < tol, f
+    # front wheelset from 20 m before the bridge to 25 m on it
+    fast, ref, _ = _rough_passage(model, dt, 380.0, (0.3, 30.0), 45.0, 11, True)
+    _assert_parity(fast, ref)
     assert np.array_equal(fast.contact_force == 0.0, ref.contact_force == 0.0)
     assert np.any(fast.contact_force == 0.0)
 
