@@ -1106,8 +1106,9 @@ def _slp_vectorize():
     """Compile the kernels called inside with LLVM's SLP vectoriser on (numba's default is off).
 
     The generated straight-line block code (:func:`rhs_forward`) then runs as 4-lane SIMD. SLP
-    vectorisation does not reassociate floating-point operations. Only compilation reads the flag: later calls (or calls served from numba's on-disk cache) just
-    toggle it. The kernels called by :func:`passage_kernel` are inlined at numba level
+    vectorisation does not reassociate floating-point operations. Only compilation reads the flag:
+    later calls (or calls served from numba's on-disk cache) just toggle it. The kernels called by
+    :func:`passage_kernel` are inlined at numba level
     (``inline="always"``): as separate functions, a freshly compiled kernel and the same kernel
     loaded from the on-disk cache differed in the last bits with SLP on (the JIT process calls the
     callees' own copies, the cached object its re-optimised inlined copies), which would break
@@ -1632,7 +1633,6 @@ def assembled(model: ModelConfig, dt: float) -> Assembled:
         Avinv = np.linalg.inv(Av) if sm.veh_nd else np.zeros_like(Av)
         nc = len(sm.c_veh)
         FD = fast_factor_arrays(Dinv, B)
-        narrow = _narrow_flags(FD)
         Hc = np.zeros((nc, nc))
         for c in range(nc):
             for d in range(nc):
@@ -1651,7 +1651,7 @@ def assembled(model: ModelConfig, dt: float) -> Assembled:
             VcT=np.ascontiguousarray(np.transpose(Avinv @ sm.Cv, (0, 2, 1))),
             Hc=Hc,
             FD=FD,
-            narrow=narrow,
+            narrow=_narrow_flags(FD),
             FW=forward_arrays(FD),
             reach=np.array(sweep_reach(FD, REACH_TOL), dtype=np.int64),
         )
@@ -1671,6 +1671,33 @@ REACH_TOL = 1e-20  # [-] decay of a sweep's coupling beyond which the kernel tru
 
 
 @njit(cache=True)
+def _decay_blocks(FD, which, s, comp, step, tol, x, xn):  # pragma: no cover - numba
+    """Blocks from ``s`` (in direction ``step`` = ±1) until the unit vector ``comp`` of block s, carried
+    by ``x_{b} = −FD[b, which] x`` (b the block reached), has all entries below ``tol``."""
+    nb = FD.shape[0]
+    for i in range(4):
+        x[i] = 0.0
+    x[comp] = 1.0
+    b = s
+    n = 0
+    while 0 <= b + step <= nb - 1:
+        b += step
+        n += 1
+        mx = 0.0
+        for i in range(4):
+            t = 0.0
+            for k in range(4):
+                t -= FD[b, which, i, k] * x[k]
+            xn[i] = t
+            mx = max(mx, abs(t))
+        for i in range(4):
+            x[i] = xn[i]
+        if mx < tol:
+            break
+    return n
+
+
+@njit(cache=True)
 def sweep_reach(FD, tol):  # pragma: no cover - numba
     """(backward, forward) reach in blocks of the sweeps of the factor: the largest number of blocks
     over which the coupling of one block's value to another's stays above ``tol`` (relative).
@@ -1679,53 +1706,14 @@ def sweep_reach(FD, tol):  # pragma: no cover - numba
     sweep: ``y_{b+k}`` on ``y_b`` through ``(−E_{b+k})···(−E_{b+1})``. Each unit vector of every block is
     propagated until its largest entry falls below ``tol``.
     """
-    nb = FD.shape[0]
     x = np.empty(4)
     xn = np.empty(4)
     reach_b = 0
     reach_f = 0
-    for s in range(nb):
+    for s in range(FD.shape[0]):
         for comp in range(4):
-            for i in range(4):
-                x[i] = 0.0
-            x[comp] = 1.0
-            b = s
-            n = 0
-            while b > 0:
-                b -= 1
-                n += 1
-                mx = 0.0
-                for i in range(4):
-                    t = 0.0
-                    for k in range(4):
-                        t -= FD[b, 2, i, k] * x[k]
-                    xn[i] = t
-                    mx = max(mx, abs(t))
-                for i in range(4):
-                    x[i] = xn[i]
-                if mx < tol:
-                    break
-            reach_b = max(reach_b, n)
-            for i in range(4):
-                x[i] = 0.0
-            x[comp] = 1.0
-            b = s
-            n = 0
-            while b < nb - 1:
-                b += 1
-                n += 1
-                mx = 0.0
-                for i in range(4):
-                    t = 0.0
-                    for k in range(4):
-                        t -= FD[b, 1, i, k] * x[k]
-                    xn[i] = t
-                    mx = max(mx, abs(t))
-                for i in range(4):
-                    x[i] = xn[i]
-                if mx < tol:
-                    break
-            reach_f = max(reach_f, n)
+            reach_b = max(reach_b, _decay_blocks(FD, 2, s, comp, -1, tol, x, xn))
+            reach_f = max(reach_f, _decay_blocks(FD, 1, s, comp, 1, tol, x, xn))
     return reach_b, reach_f
 
 
