@@ -124,15 +124,10 @@ def main() -> int:
     # per-call overhead of simulate around the kernel at 1 ms, and the part of it that generates and
     # samples the irregularity (tbi_env.physics.irregularity: FFT and cubic spline)
     out["simulate_overhead_1ms_cpu_s"] = rows["dt_1ms"]["fast_cpu_s"] - cpu
-    from tbi_env.physics.irregularity import generate as _generate
 
     def _profile():
-        import math
-
-        dx = min(api.PROFILE_DX_MAX, band[0] / api.PROFILE_POINTS_PER_WAVELENGTH)
-        x0p = math.floor((float(x0w.min()) - 1.0) / dx) * dx
-        length = (float(x0w.max() + speed * n * 0.001) + 1.0) - x0p
-        p = _generate("german-low", length=length, dx=dx, band=band, rng=np.random.default_rng(args.seed), x0=x0p)
+        x_hi = float(x0w.max() + speed * n * 0.001)
+        p = api.passage_profile("german-low", band, float(x0w.min()), x_hi, np.random.default_rng(args.seed))
         return p(x0w[None, :] + speed * (np.arange(n + 1) * 0.001)[:, None])
 
     out["irregularity_generation_1ms_cpu_s"] = _time(_profile, args.repeat)[1]
@@ -143,16 +138,11 @@ def main() -> int:
         dt = res.dt
         x0w, n = api.passage_geometry(model, speed, dt)
         xw = x0w[None, :] + speed * (np.arange(n + 1) * dt)[:, None]
-        from tbi_env.physics.irregularity import generate
-
         # regenerate the same profile as simulate (same seed and window)
-        rng = np.random.default_rng(args.seed)
-        dx = min(api.PROFILE_DX_MAX, band[0] / api.PROFILE_POINTS_PER_WAVELENGTH)
-        import math
-
-        x0p = math.floor((float(x0w.min()) - 1.0) / dx) * dx
-        length = (float(x0w.max() + speed * n * dt) + 1.0) - x0p
-        prof = generate("german-low", length=length, dx=dx, band=band, rng=rng, x0=x0p)
+        x_hi = float(x0w.max() + speed * n * dt)
+        prof = api.passage_profile(
+            "german-low", band, float(x0w.min()), x_hi, np.random.default_rng(args.seed)
+        )
         r = prof(xw)
         nb = n if (args.baseline_steps <= 0 and label == "dt_1ms") else min(n, args.baseline_steps or 1000)
         w0, c0 = time.perf_counter(), time.thread_time()

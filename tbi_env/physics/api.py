@@ -175,12 +175,7 @@ def simulate(
             rng = np.random.default_rng(seed)
         elif seed is not None:
             raise ValueError("give either seed or rng, not both")
-        from tbi_env.physics.irregularity import generate
-
-        dx = min(PROFILE_DX_MAX, band[0] / PROFILE_POINTS_PER_WAVELENGTH)
-        x0p = math.floor((x_lo - 1.0) / dx) * dx
-        length = (x_hi + 1.0) - x0p
-        prof = generate(spectrum, length=length, dx=dx, band=band, rng=rng, x0=x0p)
+        prof = passage_profile(spectrum, band, x_lo, x_hi, rng)
     xw = x0w[None, :] + speed * (np.arange(n_steps + 1) * dt_v)[:, None]  # (n_steps+1, n_w) [m]
     if prof is not None:
         if prof.x[0] > x_lo + 1e-9 or prof.x[-1] < x_hi - 1e-9:
@@ -239,6 +234,19 @@ def simulate(
         model_name=m.name,
         info={"n_steps": n_steps, "n_dof": asm.structure.n_dof + asm.train.n_dof, "lambda_min": lam_min},
     )
+
+
+def passage_profile(spectrum, band: tuple[float, float], x_lo: float, x_hi: float, rng: np.random.Generator):
+    """The random profile that :func:`simulate` generates for ``band`` when no irregularity is given.
+
+    Grid step min(PROFILE_DX_MAX, λmin / PROFILE_POINTS_PER_WAVELENGTH) [m], covering the wheel path
+    [x_lo, x_hi] [m] with 1 m to spare on either side; ``rng`` is consumed as by ``simulate``.
+    """
+    from tbi_env.physics.irregularity import generate
+
+    dx = min(PROFILE_DX_MAX, band[0] / PROFILE_POINTS_PER_WAVELENGTH)
+    x0p = math.floor((x_lo - 1.0) / dx) * dx
+    return generate(spectrum, length=(x_hi + 1.0) - x0p, dx=dx, band=band, rng=rng, x0=x0p)
 
 
 def model_info(model: ModelConfig | str | Path | None = None) -> dict[str, Any]:

@@ -187,9 +187,9 @@ def test_sweep_reach__truncated_sweeps_agree_to_rounding(dt):
     src2 = src.copy()
     src2[4 : 4 * front + 8] += rng.standard_normal(4 * front + 4)
     solver.sweep_forward.py_func(asm.FW, asm.narrow, src2, fb, 0, nb - 1, False)
+    assert front + rf < nb - 1  # blocks beyond the reach exist: the check below is not empty
     beyond = slice(4 * (front + rf) + 8, 4 * nb + 4)
-    if front + rf < nb - 1:
-        assert np.max(np.abs(fa[beyond] - fb[beyond])) <= 10 * solver.REACH_TOL * np.max(np.abs(fa))
+    assert np.max(np.abs(fa[beyond] - fb[beyond])) <= 10 * solver.REACH_TOL * np.max(np.abs(fa))
 
 
 def test_rhs_forward__equals_load_then_forward_sweep_and_matches_generator():
