@@ -180,9 +180,9 @@ def _not_a_knot_uniform(y, h, c):  # pragma: no cover - compiled
         rhs[i] = 3.0 * (m[i - 1] + m[i])
     r0 = 0.5 * (5.0 * m[0] + m[1])
     rl = 0.5 * (m[n - 3] + 5.0 * m[n - 2])
-    # tridiagonal (a sub, b diag, d super); row 0 := row0 - 2 row1... instead combine: row 1 - row 0 gives
-    # 2 s1 + s2 = rhs1 - r0 with s0 = r0 - 2 s1 substituted back at the end; same at the far end.
-    # Unknowns s1 .. s[n-2] (n-2 of them): first row (2, 1), interior (1, 4, 1), last row (1, 2).
+    # s0 = r0 - 2 s1 (first row) substituted into row 1 gives 2 s1 + s2 = rhs1 - r0, likewise at the far
+    # end; s0 and s[n-1] are recovered after the solve. Unknowns s1 .. s[n-2] (n-2 of them): first row
+    # (2, 1), interior (1, 4, 1), last row (1, 2).
     k = n - 2
     cp = np.empty(k)
     dp = np.empty(k)
