@@ -21,6 +21,7 @@ __version__ = "0.1.0"
 # modules load only when needed.
 _LAZY = {
     "simulate": "tbi_env.physics.api",
+    "simulate_batch": "tbi_env.physics.batch",
     "model_info": "tbi_env.physics.api",
     "load_model": "tbi_env.physics.api",
 }
