@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -25,6 +26,7 @@ from tbi_env.envs.scenarios import (
 )
 from tbi_env.envs.spaces import ActionCodec, ObservationCodec, band_label
 from tbi_env.irregularity import Profile
+from tbi_env.physics.errors import DivergenceError
 
 DEFAULT_BANDS: list[list[float]] = [
     [0.1, 1.0],
@@ -39,6 +41,29 @@ DEFAULT_BANDS: list[list[float]] = [
 """The paper's sub-intervals of 0.1-150 m (its Sections 4.1 and 4.2) [m]."""
 
 _SUMMARY_KEYS = ("carbody_acceleration_max", "unloading_ratio_max", "contact_lost")
+
+SOLVER_ERRORS: tuple[type[BaseException], ...] = (
+    DivergenceError,
+    FloatingPointError,
+    ArithmeticError,
+    np.linalg.LinAlgError,
+)
+"""Exceptions of a solve that `step` turns into a solver failure (``info["solver_failed"]``), never raised."""
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class _PendingStep:
+    """What the first half of `TrackMaintenanceEnv.step` prepared for the solver and for the second half."""
+
+    action: np.ndarray  # decoded action (n_bands,) int
+    rms_before: np.ndarray  # true band RMS before the decision [m]
+    rms_after: np.ndarray  # true band RMS after the maintenance [m]
+    treated: Any  # SpectralSample after the maintenance (full band)
+    cost: dict[str, float]  # cost breakdown [EUR]
+    profile: Profile  # the anti-aliased, treated irregularity the passage runs on [m]
+    passage_kwargs: dict[str, Any]  # tbi_env.simulate keyword arguments besides ``irregularity``
+    speed_kmh: float  # speed of this passage [km/h]
+    resolved_wavelength_min_m: float  # anti-aliasing cut-off of this passage [m]
 
 
 class TrackMaintenanceEnv(gym.Env):
@@ -608,16 +633,36 @@ class TrackMaintenanceEnv(gym.Env):
             "contact_loss": self._contact_loss,
         }
 
-    def _run_passage(self, profile) -> tuple[Any, dict[str, Any] | None, str]:
-        """Run the solver; return (result or None, summary or None, failure reason or "")."""
-        import tbi_env
-        from tbi_env.physics.errors import DivergenceError
+    def _run_passage(
+        self, profile, kwargs: Mapping[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any] | None, str]:
+        """Run the solver; return (result or None, summary or None, failure reason or "").
 
+        ``kwargs``: the ``tbi_env.simulate`` keyword arguments besides ``irregularity`` (default:
+        :meth:`passage_kwargs`).
+        """
+        import tbi_env
+
+        kw = self.passage_kwargs() if kwargs is None else kwargs
+        with limited_threads(self._max_threads):
+            try:
+                res = tbi_env.simulate(irregularity=profile, **kw)
+            except SOLVER_ERRORS as exc:
+                res = exc
+            return self._passage_outcome(res)
+
+    @staticmethod
+    def _passage_outcome(res: Any) -> tuple[Any, dict[str, Any] | None, str]:
+        """(result or None, summary or None, failure reason or "") of one solver outcome.
+
+        ``res`` is a ``PassageResult`` or the exception the solver raised or returned (``simulate_batch``
+        gives a ``DivergenceError`` instance in a failed passage's place).
+        """
+        if isinstance(res, BaseException):
+            return None, None, f"{type(res).__name__}: {res}"
         try:
-            with limited_threads(self._max_threads):
-                res = tbi_env.simulate(irregularity=profile, **self.passage_kwargs())
-                summary = _plain(dict(res.summary()))
-        except (DivergenceError, FloatingPointError, ArithmeticError, np.linalg.LinAlgError) as exc:
+            summary = _plain(dict(res.summary()))
+        except SOLVER_ERRORS as exc:
             return None, None, f"{type(exc).__name__}: {exc}"
         bad = [k for k in _SUMMARY_KEYS if k not in summary]
         if bad:
@@ -741,6 +786,18 @@ class TrackMaintenanceEnv(gym.Env):
         return obs, info
 
     def step(self, action: Any):
+        pending = self._prepare_step(action)
+        outcome = self._run_passage(pending.profile, pending.passage_kwargs)
+        return self._finish_step(pending, outcome)
+
+    def _prepare_step(self, action: Any) -> _PendingStep:
+        """First half of :meth:`step`: check the state, decode the action, build the passage (no side effect).
+
+        Raises like ``step`` (``RuntimeError`` before ``reset`` / after the end, ``ValueError`` for an
+        invalid action). The returned :class:`_PendingStep` holds the profile and the ``tbi_env.simulate``
+        keyword arguments of the passage (``irregularity=pending.profile, **pending.passage_kwargs``) and
+        the pre-step data :meth:`_finish_step` needs. Nothing of the env changes until ``_finish_step``.
+        """
         if self._sample is None:
             raise RuntimeError("call reset() before step()")
         if self._done:
@@ -751,8 +808,27 @@ class TrackMaintenanceEnv(gym.Env):
         rms_after = np.asarray(treated.band_rms(self._bands), dtype=float)
         cost = self.maintenance.cost_eur(a, self._treated_length)
         profile = self.passage_profile(a)
-        speed = float(self._speed_kmh)
-        result, summary, failure = self._run_passage(profile)
+        return _PendingStep(
+            action=a,
+            rms_before=rms_before,
+            rms_after=rms_after,
+            treated=treated,
+            cost=cost,
+            profile=profile,
+            passage_kwargs=self.passage_kwargs(),
+            speed_kmh=float(self._speed_kmh),
+            resolved_wavelength_min_m=self.resolved_wavelength_min_m(),
+        )
+
+    def _finish_step(self, pending: _PendingStep, outcome: tuple[Any, dict[str, Any] | None, str]):
+        """Second half of :meth:`step`: reward, info, track advance, observation, ``terminated``.
+
+        ``outcome`` is ``(result or None, summary or None, failure reason or "")`` as returned by
+        :meth:`_run_passage` / :meth:`_passage_outcome` (``summary=None``: the solver failed). Returns
+        ``step``'s 5-tuple.
+        """
+        a, rms_before, rms_after, cost = pending.action, pending.rms_before, pending.rms_after, pending.cost
+        result, summary, failure = outcome
         reward, terms = self._reward(cost["maintenance_cost_eur"], summary)
         failed = summary is None
 
@@ -767,8 +843,8 @@ class TrackMaintenanceEnv(gym.Env):
                 "unloading_ratio_max": math.nan if failed else float(summary["unloading_ratio_max"]),
                 "contact_lost": False if failed else bool(summary["contact_lost"]),
                 "summary": {} if failed else summary,
-                "speed_kmh": speed,
-                "resolved_wavelength_min_m": self.resolved_wavelength_min_m(),
+                "speed_kmh": pending.speed_kmh,
+                "resolved_wavelength_min_m": pending.resolved_wavelength_min_m,
                 "band_rms_true_mm": 1e3 * rms_before,
                 "band_rms_true_after_mm": 1e3 * rms_after,
                 "action": [int(v) for v in a],
@@ -781,7 +857,7 @@ class TrackMaintenanceEnv(gym.Env):
         if self.render_mode is not None:
             self._last = {
                 "profile_before": self._sample.profile(),
-                "profile_after": profile,
+                "profile_after": pending.profile,
                 "result": result,
                 "info": {k: v for k, v in info.items() if k != "summary"},
             }
@@ -791,7 +867,7 @@ class TrackMaintenanceEnv(gym.Env):
         treated_mask = a != LEAVE
         self._years_since = np.where(treated_mask, 0.0, self._years_since) + self.deterioration.interval_years
         growth = self.deterioration.growth_factors(self._rates)
-        self._sample = treated.scaled({b: float(g) for b, g in zip(self._bands, growth, strict=True)})
+        self._sample = pending.treated.scaled({b: float(g) for b, g in zip(self._bands, growth, strict=True)})
         self._rms_now_m = rms_after * growth
         self._condition = self._condition * (rms_after / np.where(rms_before > 0, rms_before, 1.0)) * growth
         terminated = bool(self._passage >= self._passages or failed)
