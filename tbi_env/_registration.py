@@ -10,4 +10,6 @@ if ENV_ID not in gymnasium.registry:
     gymnasium.register(
         id=ENV_ID,
         entry_point="tbi_env.envs.track_maintenance:TrackMaintenanceEnv",
+        # gym.make_vec(ENV_ID, num_envs=N, vectorization_mode="vector_entry_point", **kwargs)
+        vector_entry_point="tbi_env.envs.vector:TrackMaintenanceVectorEnv",
     )
