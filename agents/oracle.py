@@ -6,7 +6,8 @@ hours per scenario. The oracle uses the **linearity of the contact-preserving sy
 1. Linear solves (``simulate(..., contact_loss=False)``, same model, speed and time step as the env's
    passage): the smooth track ``R(0)``, the untreated track ``R(r)`` and, for every band ``b`` and method
    ``m`` in {grind, tamp}, the part the method removes, ``R(c_{b,m} - c_{b,0})`` — ``2 + 2 n`` solves (18
-   for 8 bands). The treated profile of an action ``a`` is ``sum_b c_{b,a_b}``, so by linearity its
+   for 8 bands, run as one :func:`tbi_env.simulate_batch` call). The treated profile of an action ``a``
+   is ``sum_b c_{b,a_b}``, so by linearity its
    response is ``R(r) + sum_{b: a_b != 0} [R(c_{b,a_b} - c_{b,0}) - R(0)]`` exactly (cubic-spline sampling
    of the irregularity at the wheels, the Newmark step and the initial static equilibrium are all linear
    in ``r``).
@@ -24,7 +25,9 @@ hours per scenario. The oracle uses the **linearity of the contact-preserving sy
    or lift) — and the oracle runs **full nonlinear solves** (``contact_loss=True``) of the contact-losing
    candidates whose bound beats the best candidate so far, most promising first (ordered by an estimate:
    the linear peaks and a lift of about the linear solution's tension over the Hertz stiffness), until no
-   remaining bound can win. The result is then *proven* optimal over all ``3**n`` actions
+   remaining bound can win (in :func:`tbi_env.simulate_batch` chunks of up to 8 candidates, solved
+   speculatively and replayed in this order: the same choice and counts as one solve after the other,
+   :func:`select_best`). The result is then *proven* optimal over all ``3**n`` actions
    (``proven=True``); if the cap ``max_full_solves`` is hit first it is the best found (``proven=False``,
    reported by the benchmark) — this happens when most actions lose contact, because the wheel-jump
    penalty grows with the lift height, which only a full solve gives, so the bound is loose there. A
@@ -119,11 +122,35 @@ def _passage_kwargs(env) -> dict[str, Any]:
     return kw
 
 
+def _solve_all(
+    kw: dict[str, Any], profiles: Sequence[Any], *, n_threads: int | None = 1, **extra: Any
+) -> list:
+    """``simulate(**kw, **extra, irregularity=p)`` for every profile ``p``, in one
+    :func:`tbi_env.simulate_batch` call: one ``PassageResult`` or ``DivergenceError`` per profile, in order.
+
+    The passages are independent (same model, speed and time step: one batch of lanes); the results are
+    those of the single-passage :func:`tbi_env.simulate`, bit for bit.
+    """
+    from tbi_env import simulate_batch
+
+    if not profiles:
+        return []
+    return simulate_batch([{"irregularity": p} for p in profiles], n_threads=n_threads, errors="return",
+                          **kw, **extra)
+
+
+def _ok(res):
+    """``res`` itself, or raise it when it is the solver failure of its passage."""
+    if isinstance(res, BaseException):
+        raise res
+    return res
+
+
 def _profile_like(p, r):
     return dataclasses.replace(p, r=np.asarray(r, dtype=float))
 
 
-def band_responses(env, *, keep_histories: bool = False) -> BandResponses:
+def band_responses(env, *, keep_histories: bool = False, n_threads: int | None = 1) -> BandResponses:
     """Linear responses of the untreated track and of every band's treatment (``2 + 2 n`` linear solves).
 
     With ``L(r) = R(r) - R(0)`` the (linear) response to an irregularity ``r`` without the smooth-track part,
@@ -133,10 +160,10 @@ def band_responses(env, *, keep_histories: bool = False) -> BandResponses:
     ``m`` in {grind, tamp}. ``base`` holds ``R(r)``; ``delta[b, 0] = 0``.
 
     ``env`` must have been reset to the scenario. ``keep_histories`` keeps every full history (for
-    :func:`superposed_summary`).
+    :func:`superposed_summary`). The solves run in one :func:`tbi_env.simulate_batch` call on
+    ``n_threads`` threads (None: the machine's cores); the results do not depend on it. A failing solve
+    raises as the sequential loop did: the first failure (or mismatching time grid) in solve order.
     """
-    from tbi_env import simulate
-
     u = env.unwrapped
     kw = _passage_kwargs(env)
     nb = int(u.n_bands)
@@ -144,8 +171,11 @@ def band_responses(env, *, keep_histories: bool = False) -> BandResponses:
     proto = comps[0][0]
     zero = _profile_like(proto, np.zeros_like(proto.r))
     untreated = _profile_like(proto, np.sum([comps[b][0].r for b in range(nb)], axis=0))
-    res0 = simulate(**kw, irregularity=zero, contact_loss=False)
-    res_r = simulate(**kw, irregularity=untreated, contact_loss=False)
+    # all 2 + 2n linear solves are independent (same model, speed and dt): one batch
+    removed = [(b, m) for b in range(nb) for m in (1, 2)]
+    profiles = [zero, untreated] + [_profile_like(proto, comps[b][m].r - comps[b][0].r) for b, m in removed]
+    results = _solve_all(kw, profiles, contact_loss=False, n_threads=n_threads)
+    res0, res_r = _ok(results[0]), _ok(results[1])
     cv = res0.carbody_acceleration.shape[1] // 2  # central vehicle, as summarize()
     on = np.asarray(res0.on_bridge, dtype=bool)
     static_on = np.broadcast_to(np.asarray(res0.static_wheel_loads, dtype=float)[None, :], on.shape)[on]
@@ -159,28 +189,29 @@ def band_responses(env, *, keep_histories: bool = False) -> BandResponses:
 
     def check(res):
         if res.time.shape != res0.time.shape or not np.array_equal(res.on_bridge, res0.on_bridge):
-            raise RuntimeError("band responses do not share the time grid of the smooth solve (superposition impossible)")
+            raise RuntimeError(
+                "band responses do not share the time grid of the smooth solve (superposition impossible)")
 
     check(res_r)
     v0 = vec(res0)
     base = vec(res_r)
     h0 = hist(res0)
-    hists: dict = {"base": hist(res_r), "on_bridge": on, "static_wheel_loads": np.asarray(res0.static_wheel_loads),
+    hists: dict = {"base": hist(res_r), "on_bridge": on,
+                   "static_wheel_loads": np.asarray(res0.static_wheel_loads),
                    "central_vehicle": cv, "base_summary": res_r.summary()}
     delta = np.zeros((nb, 3, base.size))
     n_solves = 2
-    for b in range(nb):
-        if keep_histories:
+    if keep_histories:
+        for b in range(nb):
             hists[(b, 0)] = {k: np.zeros_like(h0[k]) for k in _HIST_KEYS}
-        for m in (1, 2):
-            removed = _profile_like(proto, comps[b][m].r - comps[b][0].r)
-            res = simulate(**kw, irregularity=removed, contact_loss=False)
-            n_solves += 1
-            check(res)
-            delta[b, m] = vec(res) - v0
-            if keep_histories:
-                h = hist(res)
-                hists[(b, m)] = {k: h[k] - h0[k] for k in _HIST_KEYS}
+    for (b, m), res in zip(removed, results[2:], strict=True):
+        res = _ok(res)  # in solve order: the first failure is the one the sequential loop raised
+        n_solves += 1
+        check(res)
+        delta[b, m] = vec(res) - v0
+        if keep_histories:
+            h = hist(res)
+            hists[(b, m)] = {k: h[k] - h0[k] for k in _HIST_KEYS}
     return BandResponses(base=base, delta=delta, n_t=int(res0.time.size), static_on=static_on,
                          n_linear_solves=n_solves, histories=hists)
 
@@ -207,7 +238,9 @@ def _prune(br: BandResponses) -> tuple[np.ndarray, np.ndarray]:
     return keep_a, keep_f
 
 
-def screen_actions(br: BandResponses, actions: np.ndarray | None = None, *, prune: bool = True) -> dict[str, np.ndarray]:
+def screen_actions(
+    br: BandResponses, actions: np.ndarray | None = None, *, prune: bool = True
+) -> dict[str, np.ndarray]:
     """Superposed reward-relevant summary values for every action (vectorised, exact).
 
     Returns
@@ -356,6 +389,25 @@ def _full_solve_reward(env, profile, action) -> tuple[float, dict | None]:
     return float(r), summary
 
 
+def _full_solve_rewards(env, actions: Sequence[Sequence[int]], *, n_threads: int | None = 1) -> list[float]:
+    """Rewards of ``actions`` from full solves of their passage profiles, in one
+    :func:`tbi_env.simulate_batch` call; each equals :func:`_full_solve_reward` of that action (a
+    diverging passage scores as in ``env.step``; any other solver error of the batch reruns the passages
+    one by one, so that each failure is scored on its own)."""
+    u = env.unwrapped
+    acts = [np.asarray(a, dtype=np.int64) for a in actions]
+    profiles = [_passage_profile(u, a) for a in acts]
+    try:
+        results = _solve_all(dict(u.passage_kwargs()), profiles, n_threads=n_threads)
+    except _SOLVER_ERRORS:
+        return [_full_solve_reward(env, p, a)[0] for p, a in zip(profiles, acts, strict=True)]
+    out = []
+    for res, a in zip(results, acts, strict=True):
+        summary = None if isinstance(res, BaseException) else res.summary()
+        out.append(float(u.reward_from_summary(summary, a)[0]))
+    return out
+
+
 def _passage_profile(u, action):
     a = np.asarray(action, dtype=np.int64)
     if hasattr(u, "passage_profile"):
@@ -374,17 +426,19 @@ def _fallback_search(env, t0, reason: str) -> OracleResult:
             a[b] = m
             cands.append(a)
     best = None
-    for a in cands:
-        r, _ = _full_solve_reward(env, _passage_profile(u, a), a)
+    for a, r in zip(cands, _full_solve_rewards(env, cands), strict=True):  # one batch of independent solves
         if best is None or r > best[1]:
             best = (tuple(int(x) for x in a), r)
-    return OracleResult(action=best[0], reward=best[1], predicted_reward=float("nan"), superposition_error=float("nan"),
+    return OracleResult(action=best[0], reward=best[1], predicted_reward=float("nan"),
+                        superposition_error=float("nan"),
                         proven=False, n_candidates=len(cands), n_linear_solves=0, n_full_solves=len(cands),
                         n_contact_lost=0, wall_time_s=time.perf_counter() - t0,
                         runner_up={"fallback": reason})
 
 
-def oracle_search(env, *, max_full_solves: int = 64, log=None) -> OracleResult:
+def oracle_search(
+    env, *, max_full_solves: int = 64, log=None, batch_size: int = 8, n_threads: int | None = 1
+) -> OracleResult:
     """Best action for the env's current scenario/passage (see the module docstring).
 
     Parameters
@@ -393,13 +447,23 @@ def oracle_search(env, *, max_full_solves: int = 64, log=None) -> OracleResult:
         A ``TrackMaintenance`` env that has been reset (its state is not changed).
     max_full_solves : int
         Cap on the full nonlinear solves of contact-losing candidates (>= 0).
+    batch_size : int
+        Full solves of candidates run in :func:`tbi_env.simulate_batch` chunks of this many (speculative,
+        see :func:`select_best`; 1: one by one). The result (action, rewards, ``proven``, counts) does not
+        depend on it.
+    n_threads : int or None
+        Threads of each batch (None: the machine's cores). 1 by default: the benchmark runs one oracle per
+        worker process. The result does not depend on it.
     """
     if int(max_full_solves) < 0:
         raise ValueError(f"max_full_solves must be >= 0, got {max_full_solves}")
+    if int(batch_size) < 1:
+        raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+    batch_size = int(batch_size)
     t0 = time.perf_counter()
     u = env.unwrapped
     try:
-        br = band_responses(env)
+        br = band_responses(env, n_threads=n_threads)
     except _solver_errors() as exc:  # a linear solve failed: no superposition for this scenario
         return _fallback_search(env, t0, f"{type(exc).__name__}: {exc}")
     scr = screen_actions(br)
@@ -414,18 +478,18 @@ def oracle_search(env, *, max_full_solves: int = 64, log=None) -> OracleResult:
         return float(u.reward_from_summary(s, a)[0])
 
     lost = scr["contact_lost"]
-    # kept contact: exact. Lost contact: an estimate for the search order only — unloading ratio 1 and a lift of
-    # about the linear solution's tension over the Hertz stiffness (-min(F/P0) * P0 / k_H)
+    # kept contact: exact. Lost contact: an estimate for the search order only — unloading ratio 1 and a
+    # lift of about the linear solution's tension over the Hertz stiffness (-min(F/P0) * P0 / k_H)
     import tbi_env
 
     k_h = float(tbi_env.load_model(_passage_kwargs(env)["model"]).contact.hertz_stiffness)
     lift = np.maximum(0.0, -scr["load_ratio_min"]) * float(np.mean(br.static_on)) / k_h  # (n_a,) [m]
     lin = np.array([
-        reward_of(scr["carbody_acceleration_max"][i], 1.0 if lost[i] else scr["unloading_ratio_max"][i], lost[i],
-                  actions[i], lift[i] if lost[i] else -1e-6)
+        reward_of(scr["carbody_acceleration_max"][i], 1.0 if lost[i] else scr["unloading_ratio_max"][i],
+                  lost[i], actions[i], lift[i] if lost[i] else -1e-6)
         for i in range(n_a)])
-    # proven upper bound for contact-losing candidates: unloading ratio exactly 1, no car body acceleration and
-    # the smallest possible lift (0); valid for a reward that does not increase with any of the three
+    # proven upper bound for contact-losing candidates: unloading ratio exactly 1, no car body acceleration
+    # and the smallest possible lift (0); valid for a reward that does not increase with any of the three
     ub = lin.copy()
     for i in np.flatnonzero(lost):
         ub[i] = reward_of(0.0, 1.0, True, actions[i], 0.0)
@@ -434,9 +498,14 @@ def oracle_search(env, *, max_full_solves: int = 64, log=None) -> OracleResult:
         return _passage_profile(u, a)
 
     leave = np.flatnonzero(~actions.any(axis=1))  # the all-leave action (do-nothing)
+    def batch_rewards(idx):
+        return _full_solve_rewards(env, [actions[i] for i in idx], n_threads=n_threads)
+
     sel = select_best(lin, lost, ub, lambda i: _full_solve_reward(env, profile_of(actions[i]), actions[i])[0],
-                      max_full_solves=max_full_solves, always=leave)
-    best_i, full_rewards, n_full, proven = sel["index"], sel["full_rewards"], sel["n_full_solves"], sel["proven"]
+                      max_full_solves=max_full_solves, always=leave, batch_size=batch_size,
+                      full_reward_batch=None if batch_size <= 1 else batch_rewards)
+    best_i, full_rewards = sel["index"], sel["full_rewards"]
+    n_full, proven = sel["n_full_solves"], sel["proven"]
     a_best = tuple(int(x) for x in actions[best_i])
     if best_i in full_rewards:
         r_full = full_rewards[best_i]
@@ -465,7 +534,15 @@ def oracle_search(env, *, max_full_solves: int = 64, log=None) -> OracleResult:
 
 
 def select_best(
-    lin, lost, upper_bound, full_reward, *, max_full_solves: int = 64, always: Sequence[int] = ()
+    lin,
+    lost,
+    upper_bound,
+    full_reward,
+    *,
+    max_full_solves: int = 64,
+    always: Sequence[int] = (),
+    full_reward_batch=None,
+    batch_size: int = 8,
 ) -> dict[str, Any]:
     """Pick the best candidate from exact linear rewards and bounded contact-losing ones.
 
@@ -481,17 +558,31 @@ def select_best(
     full_reward : callable
         ``full_reward(i) -> float``, the true reward of candidate ``i`` (a full nonlinear solve).
     max_full_solves : int
-        Cap on calls of ``full_reward``.
+        Cap on the full solves the search counts (``n_full_solves``).
     always : sequence of int
         Candidates that are fully solved (beyond the cap) when the cap stopped the search and their bound
         could still win — the oracle passes the all-leave action, so it is never beaten by do-nothing.
+    full_reward_batch : callable, optional
+        ``full_reward_batch(list of i) -> list of float``, the true rewards of several candidates at once
+        (one batch of independent solves). When given, the search solves **speculatively** in chunks: the
+        next candidates the sequential search would solve if the best so far did not improve, 1, 2, 4, ...
+        at most ``batch_size`` per chunk (growing, since most searches stop after one or two solves). The
+        decisions are then replayed in the sequential order on these rewards, so the chosen
+        candidate, ``proven``, ``full_rewards`` and ``n_full_solves`` are exactly those of the sequential
+        search; only candidates that a better reward found within a chunk would have skipped cost an extra
+        (uncounted) solve, reported as ``n_speculative_solves``.
+    batch_size : int
+        Largest speculative chunk (>= 1).
 
     Returns
     -------
     dict with ``index`` (best candidate), ``reward`` (its true reward where known, else the linear one),
-    ``full_rewards`` ({i: reward} of the solved ones), ``n_full_solves`` and ``proven`` (no unsolved
-    candidate can beat it).
+    ``full_rewards`` ({i: reward} of the solved ones), ``n_full_solves``, ``proven`` (no unsolved
+    candidate can beat it) and ``n_speculative_solves`` (solves beyond ``n_full_solves``; 0 without
+    ``full_reward_batch``).
     """
+    if int(batch_size) < 1:
+        raise ValueError(f"batch_size must be >= 1, got {batch_size}")
     lin = np.asarray(lin, dtype=float)
     lost = np.asarray(lost, dtype=bool)
     ub = np.asarray(upper_bound, dtype=float)
@@ -501,20 +592,50 @@ def select_best(
         best_i = int(kept[np.argmax(lin[kept])])
         best_r = float(lin[best_i])
     full: dict[int, float] = {}
+    solved: dict[int, float] = {}  # every solve made, speculative ones included
     proven = True
     cand = np.flatnonzero(lost & (ub > best_r))
     cand = cand[np.argsort(-lin[cand], kind="stable")]  # most promising first (by the estimate)
     # the largest bound among the candidates not yet solved, for the stopping rule
     rest_ub = np.maximum.accumulate(ub[cand][::-1])[::-1] if cand.size else cand
+    cap = int(max_full_solves)
+    n_chunks = [0]
+
+    def reward(j: int, i: int) -> float:
+        """True reward of candidate ``i`` (at position ``j`` of ``cand``; -1: an ``always`` one)."""
+        if i not in solved:
+            if full_reward_batch is None or j < 0:
+                solved[i] = float(full_reward(i))
+            else:
+                # the candidates the sequential search solves from position j on if best_r stays as it is
+                # (it only grows, which can only skip some of them): never one it would not consider
+                chunk = []
+                for jj in range(j, cand.size):
+                    ii = int(cand[jj])
+                    if rest_ub[jj] <= best_r or len(full) + len(chunk) >= cap:
+                        break
+                    if ub[ii] <= best_r or ii in solved:
+                        continue
+                    chunk.append(ii)
+                    if len(chunk) >= min(int(batch_size), 2 ** n_chunks[0]):
+                        break
+                n_chunks[0] += 1
+                rs = list(full_reward_batch(chunk))
+                if len(rs) != len(chunk):
+                    raise RuntimeError(
+                        f"full_reward_batch returned {len(rs)} rewards for {len(chunk)} candidates")
+                solved.update({ii: float(r) for ii, r in zip(chunk, rs, strict=True)})
+        return solved[i]
+
     for j, i in enumerate(cand):
         if rest_ub[j] <= best_r:
             break
         if ub[i] <= best_r:
             continue
-        if len(full) >= int(max_full_solves):
+        if len(full) >= cap:
             proven = False
             break
-        r = float(full_reward(int(i)))
+        r = reward(j, int(i))
         full[int(i)] = r
         if r > best_r:
             best_i, best_r = int(i), r
@@ -522,13 +643,14 @@ def select_best(
         for i in always:
             i = int(i)
             if i not in full and lost[i] and ub[i] > best_r:
-                r = float(full_reward(i))
+                r = reward(-1, i)
                 full[i] = r
                 if r > best_r:
                     best_i, best_r = i, r
     if best_i < 0:
         raise RuntimeError("oracle: no candidate could be evaluated (raise max_full_solves)")
-    return {"index": best_i, "reward": best_r, "full_rewards": full, "n_full_solves": len(full), "proven": proven}
+    return {"index": best_i, "reward": best_r, "full_rewards": full, "n_full_solves": len(full),
+            "proven": proven, "n_speculative_solves": len(solved) - len(full)}
 
 
 class OraclePolicy:
@@ -597,7 +719,8 @@ class OraclePolicy:
 
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
         if self._action is None:
-            raise RuntimeError("OraclePolicy.predict needs observe_env(env) first (it is a privileged policy)")
+            raise RuntimeError(
+                "OraclePolicy.predict needs observe_env(env) first (it is a privileged policy)")
         obs = np.asarray(observation)
         if obs.ndim == 2:
             if obs.shape[0] != 1:
@@ -610,17 +733,19 @@ class OraclePolicy:
 # How exact is the superposition? ``python -m agents.oracle --check``
 # --------------------------------------------------------------------------------------------------
 def superposition_check(env_kwargs=None, *, scenarios=range(3), n_actions: int = 8, split: str = "validation",
-                        seed: int = 0) -> dict[str, Any]:
+                        seed: int = 0, n_threads: int | None = 1) -> dict[str, Any]:
     """Superposed vs fully solved responses for random actions on a few scenarios.
 
     For each scenario: the band responses, then ``n_actions`` random actions (plus do-nothing): the
     superposed summary against (a) a linear solve of the treated profile (``contact_loss=False``: measures
     the rounding of the superposition itself) and (b) the env's full solve (``contact_loss=True``: equal
     where contact is kept). Returns the largest relative errors of the reward-relevant values and of the
-    reward, split by whether contact is kept.
+    reward, split by whether contact is kept. The solves of one scenario run in
+    :func:`tbi_env.simulate_batch` calls on ``n_threads`` threads (None: the machine's cores; the results
+    do not depend on it).
     """
     from agents.evaluation import make_eval_env
-    from tbi_env import simulate
+    from tbi_env import simulate_batch
 
     env = make_eval_env(env_kwargs)
     rng = np.random.default_rng(seed)
@@ -634,14 +759,18 @@ def superposition_check(env_kwargs=None, *, scenarios=range(3), n_actions: int =
         u = env.unwrapped
         for k in scenarios:
             env.reset(options={"scenario": int(k), "split": split})
-            br = band_responses(env, keep_histories=True)
-            acts = np.vstack([np.zeros(u.n_bands, dtype=np.int64), rng.integers(0, 3, size=(n_actions, u.n_bands))])
+            br = band_responses(env, keep_histories=True, n_threads=n_threads)
+            acts = np.vstack([np.zeros(u.n_bands, dtype=np.int64),
+                              rng.integers(0, 3, size=(n_actions, u.n_bands))])
             kw = _passage_kwargs(env)
-            for a in acts:
+            profs = [_passage_profile(u, a) for a in acts]
+            # the linear and the full solve of every action: independent passages, one batch
+            passages = [{"irregularity": p, "contact_loss": loss} for loss in (False, True) for p in profs]
+            runs = simulate_batch(passages, n_threads=n_threads, errors="raise", **kw)
+            for j, a in enumerate(acts):
                 s_sup = superposed_summary(br, a)
-                prof = _passage_profile(u, a)
-                s_lin = simulate(**kw, irregularity=prof, contact_loss=False).summary()
-                s_full = simulate(**kw, irregularity=prof, contact_loss=True).summary()
+                s_lin = runs[j].summary()
+                s_full = runs[len(acts) + j].summary()
                 for key in keys:
                     den = max(abs(s_lin[key]), 1e-12)
                     err_lin[key] = max(err_lin[key], abs(s_sup[key] - s_lin[key]) / den)
@@ -678,7 +807,8 @@ def main(argv=None) -> int:
     import argparse
 
     p = argparse.ArgumentParser(prog="python -m agents.oracle",
-                                description="How exact is the oracle's superposition? (superposed vs full solves)")
+                                description="How exact is the oracle's superposition? "
+                                            "(superposed vs full solves)")
     p.add_argument("--check", action="store_true", help="run the superposition check (the only action)")
     p.add_argument("--env-kwargs", type=json.loads, default=None, help="JSON dict of env kwargs")
     p.add_argument("--scenarios", type=int, default=3, help="validation scenarios 0 .. N-1")
@@ -691,7 +821,8 @@ def main(argv=None) -> int:
     from agents.evaluation import set_single_thread
 
     set_single_thread()
-    out = superposition_check(args.env_kwargs, scenarios=range(args.scenarios), n_actions=args.actions, seed=args.seed)
+    out = superposition_check(args.env_kwargs, scenarios=range(args.scenarios), n_actions=args.actions,
+                              seed=args.seed)
     print(json.dumps(out, indent=1))
     return 0
 
