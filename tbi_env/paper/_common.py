@@ -152,11 +152,12 @@ def shared_profiles(bands: Sequence[Band], opts: RunOptions, speeds: Sequence[fl
     return out
 
 
-def simulate_case(speed_kmh: float, band: Band, opts: RunOptions, profile: Any = None, **overrides: Any):
-    """One passage: ``tbi_env.simulate`` with the shared options, on ``profile`` (a Profile from
-    :func:`shared_profiles`) when given, else on the solver's own sample of ``band`` (seed ``opts.seed``)."""
-    import tbi_env
-
+def case_kwargs(
+    speed_kmh: float, band: Band, opts: RunOptions, profile: Any = None, **overrides: Any
+) -> dict[str, Any]:
+    """Keyword arguments of ``tbi_env.simulate`` for one passage with the shared options: on ``profile``
+    (a Profile from :func:`shared_profiles`) when given, else on the solver's own sample of ``band``
+    (seed ``opts.seed``); ``overrides`` last."""
     kw: dict[str, Any] = {"speed_kmh": float(speed_kmh), "contact_loss": opts.contact_loss}
     if profile is not None:
         kw["irregularity"] = profile
@@ -167,22 +168,83 @@ def simulate_case(speed_kmh: float, band: Band, opts: RunOptions, profile: Any =
     if opts.model is not None:
         kw["model"] = opts.model
     kw.update(overrides)
-    with warnings.catch_warnings():
-        # the paper's dt = 1 ms under-resolves 0.1-1 m waves by design; the docs discuss it
-        warnings.simplefilter("ignore", category=UserWarning)
-        return tbi_env.simulate(**kw)
+    return kw
+
+
+def simulate_case(speed_kmh: float, band: Band, opts: RunOptions, profile: Any = None, **overrides: Any):
+    """One passage: ``tbi_env.simulate(**case_kwargs(...))`` (see :func:`case_kwargs`)."""
+    return simulate_cases([case_kwargs(speed_kmh, band, opts, profile, **overrides)])[0]
+
+
+#: passages per :func:`tbi_env.simulate_batch` call of :func:`simulate_cases` (bounds the memory of the
+#: full histories held at once; the progress bar advances per chunk)
+CASES_PER_BATCH = 32
+
+
+def simulate_cases(
+    cases: Sequence[dict[str, Any]],
+    *,
+    summaries: bool = False,
+    desc: str = "",
+    show_progress: bool = False,
+    n_threads: int | None = None,
+) -> list:
+    """Many independent passages (dicts of ``tbi_env.simulate`` keyword arguments, e.g. from
+    :func:`case_kwargs`) through :func:`tbi_env.simulate_batch`, in chunks of :data:`CASES_PER_BATCH`.
+
+    The batch groups the passages by model and time step (one group of lanes each); every result equals
+    the single-passage ``tbi_env.simulate`` of its case, bit for bit, whatever ``n_threads`` (None: the
+    machine's cores). A diverging passage raises its :class:`~tbi_env.DivergenceError` (the first in
+    case order of its chunk, after the chunk ran), as the passage-by-passage loop did.
+
+    Parameters
+    ----------
+    cases : sequence of dicts of ``tbi_env.simulate`` keyword arguments, one per passage.
+    summaries : return each result's ``summary()`` instead of the result (the chunk's full histories
+        are dropped as soon as it is summarised).
+    desc, show_progress : tqdm progress bar on stderr (advances per chunk).
+    n_threads : threads of each batch (None: the machine's cores); the results do not depend on it.
+
+    Returns
+    -------
+    list of PassageResult (or of summary dicts), one per case, in order.
+    """
+    import tbi_env
+
+    cases = list(cases)
+    bar = None
+    if show_progress and cases:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=len(cases), desc=desc, unit="run", leave=False)
+    out: list = []
+    try:
+        for i in range(0, len(cases), CASES_PER_BATCH):
+            part = cases[i : i + CASES_PER_BATCH]
+            with warnings.catch_warnings():
+                # the paper's dt = 1 ms under-resolves 0.1-1 m waves by design; the docs discuss it
+                warnings.simplefilter("ignore", category=UserWarning)
+                results = tbi_env.simulate_batch(part, n_threads=n_threads, errors="raise")
+            out.extend([r.summary() for r in results] if summaries else results)
+            del results  # a chunk's histories at most are held at once with summaries=True
+            if bar is not None:
+                bar.update(len(part))
+    finally:
+        if bar is not None:
+            bar.close()
+    return out
 
 
 def run_grid(
     speeds: Sequence[float], bands: Sequence[Band], opts: RunOptions, desc: str
 ) -> dict[tuple[float, Band], dict[str, Any]]:
-    """Summaries of every (speed, band) passage on shared-phase profiles: ``{(speed_kmh, band): summary}``."""
+    """Summaries of every (speed, band) passage on shared-phase profiles: ``{(speed_kmh, band): summary}``
+    (the passages run through :func:`simulate_cases`)."""
     profiles = shared_profiles(bands, opts, speeds)
     cases = [(v, b) for b in bands for v in speeds]
-    out: dict[tuple[float, Band], dict[str, Any]] = {}
-    for v, b in progress(cases, total=len(cases), desc=desc, enabled=opts.show_progress):
-        out[(v, b)] = simulate_case(v, b, opts, profiles[b]).summary()
-    return out
+    summaries = simulate_cases([case_kwargs(v, b, opts, profiles[b]) for v, b in cases], summaries=True,
+                               desc=desc, show_progress=opts.show_progress)
+    return dict(zip(cases, summaries, strict=True))
 
 
 def markdown_table(headers: Sequence[str], rows: Sequence[Sequence[Any]], align: str | None = None) -> str:

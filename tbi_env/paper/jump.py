@@ -13,11 +13,12 @@ from tbi_env.paper._common import (
     Band,
     RunOptions,
     band_label,
+    case_kwargs,
     markdown_table,
     new_figure,
     save_figure,
     shared_profiles,
-    simulate_case,
+    simulate_cases,
     write_text,
 )
 from tbi_env.paper._histories import history, wheelset_on_bridge
@@ -39,8 +40,11 @@ def run(
     out_dir = Path(out_dir)
     profile = shared_profiles([band], opts, [speed_kmh])[band]
     runs = {}
-    for loss in (True, False):
-        res = simulate_case(speed_kmh, band, replace(opts, contact_loss=loss), profile)
+    losses = (True, False)  # both passages in one batch (independent; the same as one after the other)
+    results = simulate_cases(
+        [case_kwargs(speed_kmh, band, replace(opts, contact_loss=x), profile) for x in losses]
+    )
+    for loss, res in zip(losses, results, strict=True):
         runs[loss] = (res, history(res, "time"), history(res, "contact_force"), res.summary())
     t_lin, f_lin = runs[False][1], runs[False][2]  # (n_steps,), (n_steps, n_wheelsets) [N]
     on = wheelset_on_bridge(runs[False][0])  # (n_steps, n_wheelsets) bool

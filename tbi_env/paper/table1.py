@@ -22,12 +22,12 @@ from tbi_env.paper._common import (
     Band,
     RunOptions,
     band_label,
+    case_kwargs,
     markdown_table,
     new_figure,
-    progress,
     save_figure,
     shared_profiles,
-    simulate_case,
+    simulate_cases,
     write_text,
 )
 
@@ -45,11 +45,16 @@ def compute(
     seeds = range(opts.seed, opts.seed + n_seeds)
     profiles = {s: shared_profiles(bands, replace(opts, seed=s), speeds) for s in seeds}
     cases = [(s, v, b) for s in seeds for b in bands for v in speeds]
+    # independent passages (one model and time step): through simulate_batch, same summaries
+    summaries = simulate_cases(
+        [case_kwargs(v, b, replace(opts, seed=s), profiles[s][b]) for s, v, b in cases],
+        summaries=True,
+        desc="table1",
+        show_progress=opts.show_progress,
+    )
     out: dict[tuple[float, Band], list[dict]] = {}
-    for s, v, b in progress(cases, total=len(cases), desc="table1", enabled=opts.show_progress):
-        out.setdefault((v, b), []).append(
-            simulate_case(v, b, replace(opts, seed=s), profiles[s][b]).summary()
-        )
+    for (_, v, b), summary in zip(cases, summaries, strict=True):
+        out.setdefault((v, b), []).append(summary)
     return out
 
 

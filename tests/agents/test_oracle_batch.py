@@ -43,7 +43,8 @@ def test_select_best__chunked_speculative_search_replays_the_sequential_one(seed
     assert seq["n_speculative_solves"] == 0
     assert len(set(asked)) == len(asked)  # no candidate solved twice
     assert set(seq["full_rewards"]) <= set(asked) | set(always)
-    assert chunked["n_speculative_solves"] == len(set(asked) | set(chunked["full_rewards"])) - chunked["n_full_solves"]
+    n_made = len(set(asked) | set(chunked["full_rewards"]))
+    assert chunked["n_speculative_solves"] == n_made - chunked["n_full_solves"]
 
 
 def test_select_best__rejects_a_bad_batch_size():
@@ -76,7 +77,8 @@ def test_band_responses__batch_equals_one_solve_after_the_other(env):
         return np.concatenate([res.carbody_acceleration[:, cv], np.asarray(res.contact_force)[on]])
 
     v0 = solve(np.zeros_like(proto.r))
-    np.testing.assert_array_equal(br.base, solve(np.sum([u.band_component(b, 0).r for b in range(nb)], axis=0)))
+    untreated = np.sum([u.band_component(b, 0).r for b in range(nb)], axis=0)
+    np.testing.assert_array_equal(br.base, solve(untreated))
     for b in range(nb):
         for m in (1, 2):
             d = solve(u.band_component(b, m).r - u.band_component(b, 0).r) - v0
