@@ -28,6 +28,9 @@ once to get its observation, (2) computes every grid point's action on every sce
 environment once per *distinct* (scenario, action) pair — in parallel — and (4) scores each grid point
 from that table. The returns are those of the full environment step (no surrogate), and the cost is the
 number of distinct pairs, typically a small multiple of the number of scenarios rather than 120 times it.
+With single-passage episodes (the default) each worker runs its pairs' passages through
+:func:`tbi_env.simulate_batch` (the env's own ``passage_profile``, ``passage_kwargs`` and
+``reward_from_summary``: the returns of ``env.step``, bit for bit).
 """
 
 from __future__ import annotations
@@ -220,24 +223,73 @@ def _first_observations(env_kwargs, split, scenarios):
         env.close()
 
 
+#: (scenario, action) pairs per simulate_batch call of the batched route (bounds the full histories held)
+PAIRS_PER_BATCH = 32
+
+
 def _eval_pairs(payload):
+    """Episode returns of ``(scenario, action)`` pairs in one env (run in a worker process).
+
+    Single-passage episodes (the default) take the batched route, :func:`_batched_returns`; longer ones
+    step the env passage by passage (the track changes between passages)."""
     env_kwargs, split, pairs = payload
     from agents.evaluation import make_eval_env
 
     env = make_eval_env(env_kwargs)
     try:
-        out = []
-        for k, a in pairs:
-            env.reset(options={"scenario": int(k), "split": split})
-            ret, done = 0.0, False
-            while not done:  # sequential mode: the same action every passage
-                _, r, term, trunc, _ = env.step(np.asarray(a, dtype=np.int64))
-                ret += float(r)
-                done = bool(term or trunc)
-            out.append(ret)
-        return out
+        if int(env.unwrapped.passages) == 1:
+            return _batched_returns(env, split, pairs)
+        return _stepped_returns(env, split, pairs)
     finally:
         env.close()
+
+
+def _stepped_returns(env, split, pairs) -> list[float]:
+    """Returns through ``env.step``: reset to the scenario, the same action every passage until done."""
+    out = []
+    for k, a in pairs:
+        env.reset(options={"scenario": int(k), "split": split})
+        ret, done = 0.0, False
+        while not done:  # sequential mode: the same action every passage
+            _, r, term, trunc, _ = env.step(np.asarray(a, dtype=np.int64))
+            ret += float(r)
+            done = bool(term or trunc)
+        out.append(ret)
+    return out
+
+
+def _batched_returns(env, split, pairs, *, n_threads: int | None = 1) -> list[float]:
+    """Returns of single-passage episodes with the passages run through :func:`tbi_env.simulate_batch`.
+
+    For each pair the env is reset to the scenario and gives exactly what its ``step`` would simulate
+    (``passage_profile(action)`` and ``passage_kwargs()``); the passages of :data:`PAIRS_PER_BATCH`
+    pairs run in one batch (independent; each result equals the single-passage ``tbi_env.simulate``),
+    and ``reward_from_summary`` (reset to the scenario again) scores each as ``step`` does — a diverging
+    passage as a solver failure. Any other solver error of a batch reruns its pairs through ``env.step``.
+    """
+    import tbi_env
+    from tbi_env.physics.errors import DivergenceError
+
+    u = env.unwrapped
+    out: list[float] = []
+    for i in range(0, len(pairs), PAIRS_PER_BATCH):
+        part = pairs[i : i + PAIRS_PER_BATCH]
+        passages = []
+        for k, a in part:
+            env.reset(options={"scenario": int(k), "split": split})
+            passages.append({"irregularity": u.passage_profile(np.asarray(a, dtype=np.int64)),
+                             **u.passage_kwargs()})
+        try:
+            results = tbi_env.simulate_batch(passages, n_threads=n_threads, errors="return")
+        except (FloatingPointError, ArithmeticError, np.linalg.LinAlgError):
+            out.extend(_stepped_returns(env, split, part))
+            continue
+        del passages
+        for (k, a), res in zip(part, results, strict=True):
+            env.reset(options={"scenario": int(k), "split": split})
+            summary = None if isinstance(res, DivergenceError) else res.summary()
+            out.append(float(u.reward_from_summary(summary, np.asarray(a, dtype=np.int64))[0]))
+    return out
 
 
 def search_threshold_policy(
@@ -274,7 +326,8 @@ def search_threshold_policy(
         ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
         from agents.evaluation import _worker_init
 
-        with cf.ProcessPoolExecutor(max_workers=int(n_workers), mp_context=ctx, initializer=_worker_init) as ex:
+        pool = cf.ProcessPoolExecutor(max_workers=int(n_workers), mp_context=ctx, initializer=_worker_init)
+        with pool as ex:
             outs = list(ex.map(_eval_pairs, [(env_kwargs, split, c) for c in chunks]))
         res = {}
         for c, o in zip(chunks, outs, strict=True):

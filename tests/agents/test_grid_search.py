@@ -6,8 +6,13 @@ import numpy as np
 import pytest
 
 from agents.baselines import GRIND, TAMP
-from agents.grid_search import DEFAULT_GRID, GridResult, grid_points, grid_search, threshold_policy_from_params
-
+from agents.grid_search import (
+    DEFAULT_GRID,
+    GridResult,
+    grid_points,
+    grid_search,
+    threshold_policy_from_params,
+)
 
 LIMITS = np.array([0.05, 0.8, 1.0, 1.2])
 METHODS = (GRIND, TAMP, TAMP, TAMP)
@@ -19,12 +24,14 @@ def fake_return(rms_mm, speed_kmh, action):
     a = np.asarray(action)
     residual = np.where(a == 0, rms_mm, 0.3 * rms_mm)
     weights = np.array([20.0, 1.0, 1.0, 1.0])
-    return -float(np.sum(np.where(a > 0, 0.35, 0.0))) - float(np.sum(weights * residual**2)) * (speed_kmh / 300.0) ** 2
+    cost = float(np.sum(np.where(a > 0, 0.35, 0.0)))
+    return -cost - float(np.sum(weights * residual**2)) * (speed_kmh / 300.0) ** 2
 
 
 def test_grid_points__product_in_order():
     pts = grid_points({"a": (1, 2), "b": (3, 4, 5)})
-    assert pts == [{"a": 1, "b": 3}, {"a": 1, "b": 4}, {"a": 1, "b": 5}, {"a": 2, "b": 3}, {"a": 2, "b": 4}, {"a": 2, "b": 5}]
+    assert pts == [{"a": 1, "b": 3}, {"a": 1, "b": 4}, {"a": 1, "b": 5},
+                   {"a": 2, "b": 3}, {"a": 2, "b": 4}, {"a": 2, "b": 5}]
     assert len(grid_points()) == 8 * 5 * 3
     with pytest.raises(ValueError, match="empty"):
         grid_points({"a": ()})
@@ -68,7 +75,37 @@ def test_grid_result__json_roundtrip_with_inf(layout, tmp_path):
 
 
 def test_threshold_from_params__scales_grind_and_tamp_bands(layout):
-    pol = threshold_policy_from_params(layout, LIMITS, METHODS, {"scale_tamp": 2.0, "scale_grind": math.inf, "speed_exponent": 0.0})
+    params = {"scale_tamp": 2.0, "scale_grind": math.inf, "speed_exponent": 0.0}
+    pol = threshold_policy_from_params(layout, LIMITS, METHODS, params)
     np.testing.assert_allclose(pol.limits_at(None, 1)[0], [math.inf, 1.6, 2.0, 2.4])
     with pytest.raises(ValueError, match="unknown grid parameter"):
         threshold_policy_from_params(layout, LIMITS, METHODS, {"scale": 1.0})
+
+
+def test_eval_pairs__batched_route_gives_the_env_step_returns(fast_env_kwargs, monkeypatch):
+    """Single-passage episodes: the simulate_batch route equals env.step, bit for bit (validation
+    scenario 0 loses contact for every action, 3 keeps it; several batches)."""
+    import agents.grid_search as gs
+    from agents.evaluation import make_eval_env
+
+    monkeypatch.setattr(gs, "PAIRS_PER_BATCH", 3)
+    pairs = [(0, (0, 0, 0)), (3, (0, 2, 2)), (0, (2, 2, 2)), (3, (1, 0, 0)), (5, (0, 0, 0))]
+    env = make_eval_env(fast_env_kwargs)
+    try:
+        stepped = gs._stepped_returns(env, "validation", pairs)
+        batched = gs._batched_returns(env, "validation", pairs)
+    finally:
+        env.close()
+    assert batched == stepped
+    assert gs._eval_pairs((fast_env_kwargs, "validation", pairs)) == stepped
+
+
+def test_eval_pairs__several_passages_step_the_env(fast_env_kwargs, monkeypatch):
+    import agents.grid_search as gs
+
+    def fail(*args, **kwargs):
+        raise AssertionError("the batched route is for single-passage episodes only")
+
+    monkeypatch.setattr(gs, "_batched_returns", fail)
+    out = gs._eval_pairs(({**fast_env_kwargs, "passages": 2}, "validation", [(3, (0, 2, 2))]))
+    assert len(out) == 1 and np.isfinite(out[0])
