@@ -61,15 +61,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--leave-prior", type=float, default=0.8,
                    help="initial probability of 'leave' per band (policy starts near do-nothing; 0 = SB3's uniform "
                         "start); not used with --resume")
-    p.add_argument("--vec-env", choices=("subproc", "dummy"), default="subproc",
-                   help="SubprocVecEnv (one process per env) or DummyVecEnv (in-process)")
+    p.add_argument("--vec-env", choices=("native", "subproc", "dummy"), default="native",
+                   help="native: the env's own vector env (one batched solve of all n-envs passages per "
+                        "step, in-process); subproc: SubprocVecEnv (one process per env); dummy: DummyVecEnv "
+                        "(in-process, one passage after the other). Same trajectories for the same seed")
+    p.add_argument("--n-threads", type=int, default=None,
+                   help="threads of the batched solve with --vec-env native (default: all cores; results "
+                        "do not depend on it)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--verbose", type=int, default=0, help="SB3 verbosity")
     return p
 
 
 def _check_args(args):
-    for name in ("total_steps", "n_envs"):
+    for name in ("total_steps", "n_envs", "n_threads"):
         v = getattr(args, name)
         if v is not None and v < 1:
             raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {v}")
@@ -157,13 +162,13 @@ def train(args) -> Path:
     t0 = time.perf_counter()
 
     venv = H.make_vec_env(n_envs, seed=args.seed, env_kwargs=env_kwargs, monitor_dir=out / "monitor",
-                          info_keywords=info_keywords, subproc=args.vec_env == "subproc")
+                          info_keywords=info_keywords, vec_env=args.vec_env, n_threads=args.n_threads)
     eval_env = None
     if eval_freq > 0:
         n_eval_envs = n_envs if args.eval_episodes % n_envs == 0 else 1
         eval_env = H.make_eval_vec_env(range(args.eval_episodes), env_kwargs=env_kwargs, n_envs=n_eval_envs,
                                        monitor_dir=out / "monitor", info_keywords=info_keywords,
-                                       subproc=args.vec_env == "subproc")
+                                       vec_env=args.vec_env, n_threads=args.n_threads)
     try:
         if norm:
             vn_path = None if args.resume is None else _vecnormalize_next_to(args.resume)
@@ -216,6 +221,7 @@ def train(args) -> Path:
             "seed": args.seed,
             "leave_prior": None if args.resume is not None else args.leave_prior,
             "vec_env": args.vec_env,
+            "n_threads": args.n_threads,
             "eval": {"split": "validation", "scenarios": list(range(args.eval_episodes)), "freq_steps": eval_freq},
             "save_freq_steps": save_freq,
             "resumed_from": None if args.resume is None else str(args.resume),

@@ -1,7 +1,9 @@
 """Helpers for training PPO (stable-baselines3) on ``tbi_env/TrackMaintenance-v0`` (used by ``train.py``).
 
 - :func:`load_hyperparams` reads an rl-zoo3 style YAML file (one entry per env id).
-- :func:`make_vec_env` builds the monitored training vec env (``SubprocVecEnv``, one thread per worker).
+- :func:`make_vec_env` builds the monitored training vec env: by default the native vector env through the
+  SB3 adapter (:class:`agents.vec_env.NativeVecEnv`: one batched solve per step), or ``SubprocVecEnv`` (one
+  thread per worker) / ``DummyVecEnv``.
 - :class:`FixedScenarioCycle` makes an env whose every ``reset()`` is the next fixed scenario of a split
   (the validation scenarios for the ``EvalCallback``: the same passages at every evaluation, not random
   resets).
@@ -24,6 +26,7 @@ from agents.evaluation import ENV_ID
 
 __all__ = [
     "INFO_KEYWORDS",
+    "VEC_ENV_KINDS",
     "SUPPORTED_KEYS",
     "FixedScenarioCycle",
     "InfoTermsCallback",
@@ -69,6 +72,18 @@ PPO_KEYS = (
     "stats_window_size",
 )
 SUPPORTED_KEYS = ZOO_KEYS + PPO_KEYS
+
+#: vec-env kinds of :func:`make_vec_env` / :func:`make_eval_vec_env` (the first is the default)
+VEC_ENV_KINDS = ("native", "subproc", "dummy")
+
+
+def _vec_env_kind(vec_env: str | None, subproc: bool | None) -> str:
+    """``vec_env`` if given, else the legacy ``subproc`` flag (True: subproc, False: dummy), else native."""
+    if vec_env is None:
+        vec_env = VEC_ENV_KINDS[0] if subproc is None else ("subproc" if subproc else "dummy")
+    if vec_env not in VEC_ENV_KINDS:
+        raise ValueError(f"vec_env must be one of {VEC_ENV_KINDS}, got {vec_env!r}")
+    return vec_env
 
 
 # --------------------------------------------------------------------------------------------------
@@ -228,22 +243,34 @@ def make_vec_env(
     env_kwargs: Mapping[str, Any] | None = None,
     monitor_dir=None,
     info_keywords: Sequence[str] = INFO_KEYWORDS,
-    subproc: bool = True,
+    subproc: bool | None = None,
+    vec_env: str | None = None,
+    n_threads: int | None = None,
 ):
-    """Monitored training vec env: ``SubprocVecEnv`` (``subproc=True``, one BLAS thread per worker).
+    """Monitored training vec env of kind ``vec_env`` (default ``"native"``).
 
-    Worker ``i`` is seeded with ``seed + i`` at the first reset (SB3 ``VecEnv.seed``); afterwards each
-    reset draws a fresh train scenario from the worker's ``np_random``.
+    ``"native"``: :class:`agents.vec_env.NativeVecEnv` (the native vector env, one batched solve of the
+    ``n_envs`` passages per step on ``n_threads`` threads, Monitor records per env); ``"subproc"``:
+    ``SubprocVecEnv`` (one BLAS thread per worker; ``DummyVecEnv`` for one env); ``"dummy"``:
+    ``DummyVecEnv``. ``subproc=True/False`` is the older spelling of ``"subproc"`` / ``"dummy"``. All kinds
+    give the same trajectories for the same ``seed``: env ``i`` is seeded with ``seed + i`` at the first
+    reset (SB3 ``VecEnv.seed``); afterwards each reset draws a fresh train scenario from the env's
+    ``np_random``. Monitor CSVs: ``<monitor_dir>/train_<i>.monitor.csv`` for every kind.
     """
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
+    kind = _vec_env_kind(vec_env, subproc)
     if not isinstance(n_envs, int) or n_envs < 1:
         raise ValueError(f"n_envs must be an int >= 1, got {n_envs!r}")
-    fns = []
-    for i in range(n_envs):
-        mpath = _monitor_path(monitor_dir, f"train_{i}")
-        fns.append(_EnvFactory(env_kwargs, info_keywords, mpath))
-    venv = SubprocVecEnv(fns) if subproc and n_envs > 1 else DummyVecEnv(fns)
+    paths = [_monitor_path(monitor_dir, f"train_{i}") for i in range(n_envs)]
+    if kind == "native":
+        from agents.vec_env import NativeVecEnv
+
+        venv = NativeVecEnv(n_envs, env_kwargs=env_kwargs, n_threads=n_threads, monitor_paths=paths,
+                            info_keywords=info_keywords)
+    else:
+        fns = [_EnvFactory(env_kwargs, info_keywords, p) for p in paths]
+        venv = SubprocVecEnv(fns) if kind == "subproc" and n_envs > 1 else DummyVecEnv(fns)
     venv.seed(int(seed))
     return venv
 
@@ -256,27 +283,40 @@ def make_eval_vec_env(
     monitor_dir=None,
     info_keywords: Sequence[str] = INFO_KEYWORDS,
     n_envs: int = 1,
-    subproc: bool = True,
+    subproc: bool | None = None,
+    vec_env: str | None = None,
+    n_threads: int | None = None,
 ):
     """Vec env for the EvalCallback: ``n_envs`` envs, env ``i`` cycling its own contiguous share of ``scenarios``.
 
     SB3's ``evaluate_policy`` runs ``n_eval_episodes // n_envs`` episodes in each env; with
     ``n_eval_episodes = len(scenarios)`` and shares of equal length, every evaluation covers every
-    scenario exactly once. ``len(scenarios)`` must therefore be a multiple of ``n_envs``.
+    scenario exactly once. ``len(scenarios)`` must therefore be a multiple of ``n_envs``. ``vec_env`` as
+    in :func:`make_vec_env` (the native kind cycles the same shares in the same order as the
+    ``FixedScenarioCycle`` workers; Monitor CSVs ``<monitor_dir>/eval_<i>.monitor.csv``).
     """
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
+    kind = _vec_env_kind(vec_env, subproc)
     scen = [int(k) for k in scenarios]
     if not isinstance(n_envs, int) or n_envs < 1:
         raise ValueError(f"n_envs must be an int >= 1, got {n_envs!r}")
     if not scen or len(scen) % n_envs:
         raise ValueError(f"the number of evaluation scenarios ({len(scen)}) must be a positive multiple of n_envs ({n_envs})")
+    if split == "test":
+        raise ValueError("split: the test scenarios are for the benchmark only, not for training-time "
+                         "evaluation")
     share = len(scen) // n_envs
-    fns = []
-    for i in range(n_envs):
-        mpath = _monitor_path(monitor_dir, f"eval_{i}")
-        fns.append(_EnvFactory(env_kwargs, info_keywords, mpath, scenarios=scen[i * share:(i + 1) * share], split=split))
-    return SubprocVecEnv(fns) if subproc and n_envs > 1 else DummyVecEnv(fns)
+    shares = [scen[i * share:(i + 1) * share] for i in range(n_envs)]
+    paths = [_monitor_path(monitor_dir, f"eval_{i}") for i in range(n_envs)]
+    if kind == "native":
+        from agents.vec_env import NativeVecEnv
+
+        return NativeVecEnv(n_envs, env_kwargs=env_kwargs, n_threads=n_threads, monitor_paths=paths,
+                            info_keywords=info_keywords, scenarios=shares, split=split)
+    fns = [_EnvFactory(env_kwargs, info_keywords, p, scenarios=sh, split=split)
+           for p, sh in zip(paths, shares, strict=True)]
+    return SubprocVecEnv(fns) if kind == "subproc" and n_envs > 1 else DummyVecEnv(fns)
 
 
 def set_leave_prior(model, p_leave: float) -> None:

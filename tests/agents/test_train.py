@@ -40,7 +40,7 @@ def test_defaults_file_parses_and_defaults_are_sane(train_mod):
     assert hp["zoo"]["n_envs"] == 2 and hp["zoo"]["n_timesteps"] >= 1000
     assert hp["ppo"]["batch_size"] <= hp["ppo"]["n_steps"] * hp["zoo"]["n_envs"]
     args = train_mod.build_parser().parse_args([])
-    assert args.vec_env == "subproc" and args.seed == 0 and args.out == Path("runs/ppo")
+    assert args.vec_env == "native" and args.seed == 0 and args.out == Path("runs/ppo")
 
 
 @pytest.mark.parametrize(
