@@ -1,4 +1,5 @@
-"""Result of one passage (:class:`PassageResult`) and its summary (:func:`summarize`).
+"""Result of one passage (:class:`PassageResult`), its summary (:func:`summarize`) and the raw
+histories a backend returns (:class:`KernelOutput`).
 
 :func:`summarize` is public and works on plain history arrays, so callers can superpose linear
 responses (``contact_loss=False`` runs of band components) and summarise the sum.
@@ -95,6 +96,33 @@ def summarize(
         sep = np.asarray(separation, dtype=float)
         out["separation_max"] = float(np.max(sep[on])) if any_on else float("nan")
     return out
+
+
+@dataclass(frozen=True, kw_only=True)
+class KernelOutput:
+    """Recorded histories of one passage as a backend returns them (n_rec recorded steps).
+
+    Attributes
+    ----------
+    time : (n_rec,) [s].
+    bridge_displacement, bridge_acceleration : (n_rec, n_spans) mid-span [m], [m/s²].
+    rail_acceleration : (n_rec, n_spans) rail at every mid-span [m/s²].
+    rail_bridge_displacement : (n_rec, n_spans) rail minus bridge at mid-span [m].
+    carbody_acceleration : (n_rec, n_vehicles) [m/s²].
+    contact_force : (n_rec, n_w) [N] (compression positive).
+    separation : (n_rec, n_w) wheel minus rail-surface displacement [m] (> 0 airborne).
+    record_steps : (n_rec,) int, the step of each record (``time = record_steps · dt``).
+    """
+
+    time: np.ndarray
+    bridge_displacement: np.ndarray
+    bridge_acceleration: np.ndarray
+    rail_acceleration: np.ndarray
+    rail_bridge_displacement: np.ndarray
+    carbody_acceleration: np.ndarray
+    contact_force: np.ndarray
+    separation: np.ndarray
+    record_steps: np.ndarray
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)

@@ -193,9 +193,12 @@ def test_sweep_reach__truncated_sweeps_agree_to_rounding(dt):
 
 
 def test_rhs_forward__equals_load_then_forward_sweep_and_matches_generator():
+    import importlib.util
     import subprocess
     import sys
     from pathlib import Path
+
+    from tbi_env.physics import _generated_rhs
 
     m = tbi_env.load_model("paper")
     asm = solver.assembled(m, 0.001)
@@ -222,6 +225,15 @@ def test_rhs_forward__equals_load_then_forward_sweep_and_matches_generator():
     solver.sweep_forward.py_func(asm.FW, asm.narrow, bs, y2, lo, hi, False)
     # the fused sweep is the plain one (the interpreted reference rounds without fused multiply-adds)
     assert np.max(np.abs(y[blk] - y2[blk])) <= 1e-12 * np.max(np.abs(y2[blk]))
+    # the module holding rhs_forward is exactly the generator's output (header, imports and function)
     root = Path(__file__).resolve().parents[2]
-    gen = subprocess.run([sys.executable, str(root / "scripts" / "generate_rhs_forward.py"), "--check"])
-    assert gen.returncode == 0, "solver.rhs_forward differs from scripts/generate_rhs_forward.py"
+    script = root / "scripts" / "generate_rhs_forward.py"
+    spec = importlib.util.spec_from_file_location("generate_rhs_forward", script)
+    gen_mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(gen_mod)
+    module = root / "tbi_env" / "physics" / "_generated_rhs.py"
+    assert gen_mod.MODULE == module
+    assert module.read_text() == gen_mod.generate_module(), f"{module.name} differs from {script.name}"
+    assert solver.rhs_forward is _generated_rhs.rhs_forward
+    gen = subprocess.run([sys.executable, str(script), "--check"])
+    assert gen.returncode == 0, f"{script.name} --check fails"
