@@ -338,6 +338,7 @@ def _assert_same_sb3(a, b, *, exact_rewards=True):
             assert _equal(ia, ib), sorted(ia)
 
 
+@pytest.mark.slow
 def test_sb3_adapter__same_trajectories_as_dummy_and_subproc_vec_env(tmp_path):
     from agents import ppo as H
     from agents.vec_env import NativeVecEnv
@@ -382,6 +383,7 @@ def test_sb3_adapter__eval_env_cycles_the_same_validation_scenarios():
     assert all(i["scenario"]["split"] == "validation" for step in a[1:] for i in step[3])
 
 
+@pytest.mark.slow
 def test_train_py_runs_with_the_native_vec_env(tmp_path):
     import yaml
 
