@@ -1,5 +1,9 @@
 """Public solver API: :func:`simulate`, :func:`model_info`, :func:`load_model`.
 
+:func:`simulate` is :func:`prepare_passage` (validation, time step, irregularity under the wheels),
+a registered backend (:mod:`tbi_env.physics.backends`) and :func:`finish_passage` (the result);
+the pieces are public so that batch functions can reuse them.
+
 ``tbi_env.simulate`` etc. resolve lazily to these functions.
 """
 
@@ -7,15 +11,19 @@ from __future__ import annotations
 
 import math
 import warnings
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from tbi_env.physics.config import ModelConfig
 from tbi_env.physics.errors import UnderResolvedWarning
 from tbi_env.physics.newmark import DT_ABS_MAX, MAX_STEPS, validate_dt
-from tbi_env.physics.results import PassageResult
+from tbi_env.physics.results import KernelOutput, PassageResult
+
+if TYPE_CHECKING:
+    from tbi_env.physics.solver import Assembled
 
 DEFAULT_DT: float | str = "auto"
 """Default time step of :func:`simulate` (see docs/solver.md for the convergence study)."""
@@ -105,7 +113,49 @@ def resolve_dt(dt: float | str, speed: float, lambda_min: float | None, model: M
     return validate_dt(dt)
 
 
-def simulate(
+@dataclass(frozen=True, kw_only=True, eq=False)
+class PassageInputs:
+    """One passage's validated and resolved inputs (:func:`prepare_passage`), SI units.
+
+    Attributes
+    ----------
+    model : the ModelConfig.
+    dt : the resolved time step [s].
+    speed : train speed [m/s].
+    x0w : (n_w,) wheelset positions at t = 0 [m] (x = 0 at the first bridge support).
+    n_steps : number of time steps (the passage lasts n_steps · dt).
+    r : (n_steps + 1, n_w) irregularity under each wheelset at each step [m] (positive up; zeros on a
+        smooth rail).
+    contact_loss : allow wheel-rail separation.
+    record_every : record every k-th step (k ≥ 1).
+    lam_min : shortest wavelength of the irregularity [m] (None: smooth rail).
+    wheel_x : (n_steps + 1, n_w) wheelset positions at each step [m].
+    """
+
+    model: ModelConfig
+    dt: float
+    speed: float
+    x0w: np.ndarray
+    n_steps: int
+    r: np.ndarray
+    contact_loss: bool
+    record_every: int
+    lam_min: float | None
+    wheel_x: np.ndarray
+
+    def backend_kwargs(self) -> dict[str, Any]:
+        """The keyword arguments of :meth:`~tbi_env.physics.backends.PassageBackend.run`."""
+        return {
+            "speed": self.speed,
+            "x0w": self.x0w,
+            "n_steps": self.n_steps,
+            "r": self.r,
+            "contact_loss": self.contact_loss,
+            "record_every": self.record_every,
+        }
+
+
+def prepare_passage(
     speed_kmh: float = 300.0,
     band: tuple[float, float] | None = None,
     seed: int | None = None,
@@ -117,32 +167,26 @@ def simulate(
     spectrum: Any = "german-low",
     rng: np.random.Generator | None = None,
     record_every: int | None = None,
-    method: str = "fast",
-) -> PassageResult:
-    """Simulate one passage of the train over the bridge.
+    stacklevel: int = 2,
+) -> PassageInputs:
+    """Validate the arguments of one passage and prepare its inputs (the irregularity under the wheels).
 
     Parameters
     ----------
-    speed_kmh : train speed [km/h], in (0, 1000].
-    band : (λ_min, λ_max) [m] of the random irregularity generated from ``spectrum``; None: smooth rail
-        (unless ``irregularity`` is given).
-    seed, rng : randomness of the generated irregularity (one of them is required with ``band``).
-    irregularity : a :class:`~tbi_env.irregularity.Profile` (r(x) [m], positive up) covering the wheel
-        path; overrides ``band``.
-    model : ModelConfig, preset name ("paper", "small") or TOML path (default "paper").
-    dt : time step [s] or "auto" (see :func:`resolve_dt`).
-    contact_loss : allow wheel-rail separation (force never tensile); False keeps the linear spring.
-    spectrum : spectrum name or object for the generated irregularity.
-    record_every : record every k-th step (default ``model.solver.record_every``).
-    method : "fast" (the numba kernel) or "reference" (the sparse re-assemble-and-solve baseline of
-        :mod:`tbi_env.physics.reference`, slow; for checks and benchmarks).
+    speed_kmh, band, seed, irregularity, model, dt, contact_loss, spectrum, rng, record_every : as
+        for :func:`simulate`.
+    stacklevel : of the :class:`UnderResolvedWarning` (as for :func:`warnings.warn`; 2: the caller of
+        this function).
 
     Returns
     -------
-    PassageResult
-    """
-    from tbi_env.physics import solver as _solver
+    PassageInputs
 
+    Warns
+    -----
+    UnderResolvedWarning if ``dt`` takes fewer than ``model.solver.steps_per_wavelength`` steps per
+    shortest wavelength.
+    """
     m = load_model(model)
     v_kmh = _check_speed(speed_kmh)
     speed = v_kmh / 3.6
@@ -192,29 +236,34 @@ def simulate(
             f"{lam_min / (speed * dt_v):.2g} steps per wavelength (< {m.solver.steps_per_wavelength:g}); "
             "use dt='auto' or a smaller dt",
             UnderResolvedWarning,
-            stacklevel=2,
+            stacklevel=stacklevel,
         )
-    asm = _solver.assembled(m, dt_v)
-    if method == "fast":
-        out = _solver.run_passage(
-            asm, speed=speed, x0w=x0w, n_steps=n_steps, r=r, contact_loss=bool(contact_loss), record_every=rec
-        )
-    elif method == "reference":
-        from tbi_env.physics.reference import reference_passage
+    return PassageInputs(
+        model=m,
+        dt=dt_v,
+        speed=speed,
+        x0w=x0w,
+        n_steps=n_steps,
+        r=r,
+        contact_loss=bool(contact_loss),
+        record_every=rec,
+        lam_min=lam_min,
+        wheel_x=xw,
+    )
 
-        out = reference_passage(
-            m,
-            dt=dt_v,
-            speed=speed,
-            x0w=x0w,
-            n_steps=n_steps,
-            r=r,
-            contact_loss=bool(contact_loss),
-            record_every=rec,
-        )
-    else:
-        raise ValueError(f"method = {method!r} is invalid; valid: 'fast', 'reference'")
-    wx = xw[out.record_steps]
+
+def finish_passage(inputs: PassageInputs, out: KernelOutput, asm: Assembled) -> PassageResult:
+    """The :class:`PassageResult` of a passage from its inputs and a backend's output.
+
+    Parameters
+    ----------
+    inputs : the passage's :class:`PassageInputs`.
+    out : what a backend returned for it.
+    asm : the assembled model at ``inputs.dt`` (:func:`tbi_env.physics.solver.assembled`): static
+        wheel loads and DOF counts.
+    """
+    m = inputs.model
+    wx = inputs.wheel_x[out.record_steps]
     on_bridge = (wx >= 0.0) & (wx <= m.bridge.length)
     return PassageResult(
         time=out.time,
@@ -228,12 +277,83 @@ def simulate(
         wheel_x=wx,
         on_bridge=on_bridge,
         static_wheel_loads=asm.train.static_wheel_loads.copy(),
-        speed=speed,
-        dt=dt_v,
-        contact_loss=bool(contact_loss),
+        speed=inputs.speed,
+        dt=inputs.dt,
+        contact_loss=inputs.contact_loss,
         model_name=m.name,
-        info={"n_steps": n_steps, "n_dof": asm.structure.n_dof + asm.train.n_dof, "lambda_min": lam_min},
+        info={
+            "n_steps": inputs.n_steps,
+            "n_dof": asm.structure.n_dof + asm.train.n_dof,
+            "lambda_min": inputs.lam_min,
+        },
     )
+
+
+def simulate(
+    speed_kmh: float = 300.0,
+    band: tuple[float, float] | None = None,
+    seed: int | None = None,
+    *,
+    irregularity: Any = None,
+    model: ModelConfig | str | Path | None = None,
+    dt: float | str = DEFAULT_DT,
+    contact_loss: bool = True,
+    spectrum: Any = "german-low",
+    rng: np.random.Generator | None = None,
+    record_every: int | None = None,
+    method: str = "fast",
+) -> PassageResult:
+    """Simulate one passage of the train over the bridge.
+
+    Parameters
+    ----------
+    speed_kmh : train speed [km/h], in (0, 1000].
+    band : (λ_min, λ_max) [m] of the random irregularity generated from ``spectrum``; None: smooth rail
+        (unless ``irregularity`` is given).
+    seed, rng : randomness of the generated irregularity (one of them is required with ``band``).
+    irregularity : a :class:`~tbi_env.irregularity.Profile` (r(x) [m], positive up) covering the wheel
+        path; overrides ``band``.
+    model : ModelConfig, preset name ("paper", "small") or TOML path (default "paper").
+    dt : time step [s] or "auto" (see :func:`resolve_dt`).
+    contact_loss : allow wheel-rail separation (force never tensile); False keeps the linear spring.
+    spectrum : spectrum name or object for the generated irregularity.
+    record_every : record every k-th step (default ``model.solver.record_every``).
+    method : a registered backend (:func:`tbi_env.physics.backends.backend_names`): "fast" (the
+        numba kernel) or "reference" (the sparse re-assemble-and-solve baseline of
+        :mod:`tbi_env.physics.reference`, slow; for checks and benchmarks).
+
+    Returns
+    -------
+    PassageResult
+
+    Notes
+    -----
+    :func:`prepare_passage`, then the backend's ``run`` on :func:`~tbi_env.physics.solver.assembled`
+    of (model, dt), then :func:`finish_passage`.
+    """
+    from tbi_env.physics import solver as _solver
+    from tbi_env.physics.backends import backend_names, get_backend
+
+    if not (isinstance(method, str) and method in backend_names()):
+        valid = ", ".join(repr(n) for n in backend_names())
+        raise ValueError(f"method = {method!r} is invalid; valid: {valid}")
+    backend = get_backend(method)
+    inputs = prepare_passage(
+        speed_kmh,
+        band,
+        seed,
+        irregularity=irregularity,
+        model=model,
+        dt=dt,
+        contact_loss=contact_loss,
+        spectrum=spectrum,
+        rng=rng,
+        record_every=record_every,
+        stacklevel=3,
+    )
+    asm = _solver.assembled(inputs.model, inputs.dt)
+    out = backend.run(asm, **inputs.backend_kwargs())
+    return finish_passage(inputs, out, asm)
 
 
 def passage_profile(spectrum, band: tuple[float, float], x_lo: float, x_hi: float, rng: np.random.Generator):
