@@ -172,3 +172,12 @@ def get_backend(name: str) -> PassageBackend:
 
 register_backend("fast", FastBackend())
 register_backend("reference", ReferenceBackend())
+
+
+def _register_batched() -> None:
+    from tbi_env.physics.batched import BatchedBackend
+
+    register_backend("batched", BatchedBackend())
+
+
+_register_batched()

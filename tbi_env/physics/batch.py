@@ -1,9 +1,10 @@
 """Many passages in one call: :func:`simulate_batch`.
 
-Passages that share a model and a time step share the factorised structure; the batched backend
-integrates them together (lanes = passages). This module groups a list of passages by (model, dt),
-runs every group through the chosen backend and returns one result (or one failure) per passage, in
-input order.
+Passages that share a model and a time step share the assembled, factorised structure; the batched
+backend (:mod:`tbi_env.physics.batched`) integrates them together. This module validates and prepares
+every passage first (a bad argument is an error before any passage runs), groups the passages by
+(model, dt), runs each group through the backend and returns one result, or one failure, per passage
+in input order.
 """
 
 from __future__ import annotations
@@ -13,6 +14,19 @@ from typing import Any
 
 from tbi_env.physics.errors import DivergenceError
 from tbi_env.physics.results import PassageResult
+
+_PASSAGE_KEYS = (
+    "speed_kmh",
+    "band",
+    "seed",
+    "irregularity",
+    "model",
+    "dt",
+    "contact_loss",
+    "spectrum",
+    "rng",
+    "record_every",
+)
 
 
 def simulate_batch(
@@ -28,38 +42,99 @@ def simulate_batch(
 
     Parameters
     ----------
-    passages : sequence of dicts of :func:`tbi_env.simulate` keyword arguments (``speed_kmh``,
-        ``irregularity`` or ``band`` with ``seed``/``rng``, ``contact_loss``, ...), one per passage.
-    n_threads : threads the batch is spread over (None: the machine's cores, at most one per
-        group of lanes). The results do not depend on it (bit for bit).
-    errors : "return" (a diverging passage gives its :class:`DivergenceError` in its place, the others
-        are unaffected) or "raise" (the first failure, in input order, is raised after all ran).
-    method : backend of the passages ("batched"; "fast" or "reference" run them one by one).
-    **common : keyword arguments of :func:`tbi_env.simulate` shared by all passages (``model``,
-        ``dt``, ``contact_loss``, ``record_every``, ...).
+    passages : sequence of dicts of :func:`tbi_env.simulate` keyword arguments (``speed_kmh`` [km/h],
+        ``irregularity`` or ``band`` [m] with ``seed``/``rng``, ``contact_loss``, ``model``, ``dt``
+        [s], ...), one per passage; ``method`` is given once, for all.
+    n_threads : threads the batch is spread over (None: the CPUs of this process). The results do
+        not depend on it, bit for bit.
+    errors : "return" (a passage whose integration diverges gives its :class:`DivergenceError` in its
+        place; the others are unaffected) or "raise" (after all passages ran, the first failure in
+        input order is raised).
+    method : "batched" (the default: :mod:`tbi_env.physics.batched`), or any other registered backend
+        (:func:`tbi_env.physics.backends.backend_names`), which then runs the passages one by one.
+    **common : keyword arguments of :func:`tbi_env.simulate` shared by all passages.
 
     Returns
     -------
-    list of PassageResult or DivergenceError, one per passage, in input order.
+    list of PassageResult or DivergenceError, one per passage, in input order. Each PassageResult is
+    the one :func:`tbi_env.simulate` gives for the same arguments, bit for bit.
+
+    Raises
+    ------
+    ValueError, TypeError for an invalid argument of any passage (before any passage runs; the
+    message names the passage's index).
+
+    Examples
+    --------
+    >>> import numpy as np, tbi_env
+    >>> kw = dict(model="small", dt=1e-3)
+    >>> runs = tbi_env.simulate_batch([{"speed_kmh": v} for v in (200.0, 300.0)], **kw)
+    >>> one = tbi_env.simulate(speed_kmh=300.0, **kw)
+    >>> bool(np.array_equal(runs[1].contact_force, one.contact_force))
+    True
     """
-    from tbi_env.physics.api import simulate
+    from tbi_env.physics import solver
+    from tbi_env.physics.api import finish_passage, prepare_passage
+    from tbi_env.physics.backends import backend_names, get_backend
+    from tbi_env.physics.batched import LaneInput, check_threads
 
     if errors not in ("return", "raise"):
         raise ValueError(f"errors = {errors!r} is invalid; valid: 'return', 'raise'")
-    if isinstance(passages, Mapping) or not isinstance(passages, Sequence):
-        raise TypeError(f"passages must be a sequence of dicts of simulate() arguments, got {type(passages).__name__}")
-    out: list[PassageResult | DivergenceError] = []
+    if not (isinstance(method, str) and method in backend_names()):
+        valid = ", ".join(repr(n) for n in backend_names())
+        raise ValueError(f"method = {method!r} is invalid; valid: {valid}")
+    n_threads = check_threads(n_threads)
+    if isinstance(passages, Mapping | str | bytes) or not isinstance(passages, Sequence):
+        raise TypeError(
+            f"passages must be a sequence of dicts of simulate() arguments, got {type(passages).__name__}"
+        )
+    bad = sorted(set(common) - set(_PASSAGE_KEYS))
+    if bad:
+        raise TypeError(f"simulate_batch got unknown keyword argument(s) {bad}; valid: {list(_PASSAGE_KEYS)}")
+    inputs = []
     for i, p in enumerate(passages):
         if not isinstance(p, Mapping):
             raise TypeError(f"passages[{i}] must be a dict of simulate() arguments, got {type(p).__name__}")
-        kw = {**common, **p}
-        kw.setdefault("method", "fast" if method == "batched" else method)
+        bad = sorted(set(p) - set(_PASSAGE_KEYS))
+        if bad:
+            raise TypeError(
+                f"passages[{i}] has unknown simulate() argument(s) {bad}; valid: {list(_PASSAGE_KEYS)}"
+            )
         try:
-            out.append(simulate(**kw))
-        except DivergenceError as exc:
-            out.append(exc)
+            inputs.append(prepare_passage(**{**common, **p}, stacklevel=3))
+        except (ValueError, TypeError) as exc:
+            raise type(exc)(f"passages[{i}]: {exc}") from exc
+
+    backend = get_backend(method)
+    groups: dict[tuple, list[int]] = {}
+    for i, inp in enumerate(inputs):
+        groups.setdefault((inp.model, inp.dt, inp.record_every), []).append(i)
+    out: list[PassageResult | DivergenceError | None] = [None] * len(inputs)
+    for (model, dt, rec), idx in groups.items():
+        asm = solver.assembled(model, dt)
+        if hasattr(backend, "run_batch"):
+            lanes = [
+                LaneInput(
+                    speed=inputs[i].speed,
+                    x0w=inputs[i].x0w,
+                    n_steps=inputs[i].n_steps,
+                    r=inputs[i].r,
+                    contact_loss=inputs[i].contact_loss,
+                )
+                for i in idx
+            ]
+            raw = backend.run_batch(asm, lanes, record_every=rec, n_threads=n_threads)
+        else:
+            raw = []
+            for i in idx:
+                try:
+                    raw.append(backend.run(asm, **inputs[i].backend_kwargs()))
+                except DivergenceError as exc:
+                    raw.append(exc)
+        for i, r in zip(idx, raw, strict=True):
+            out[i] = r if isinstance(r, DivergenceError) else finish_passage(inputs[i], r, asm)
     if errors == "raise":
         for r in out:
             if isinstance(r, DivergenceError):
                 raise r
-    return out
+    return out  # type: ignore[return-value]

@@ -298,7 +298,7 @@ def solve_contact(W, g0, active, contact_loss, F, idx, Lw, yw, rw, dw):  # pragm
     return -2
 
 
-@njit(cache=True, fastmath={"contract"})
+@njit(cache=True, fastmath={"contract"}, nogil=True)
 def passage_kernel(factor, track, train, passage, state, out):  # pragma: no cover - numba
     """Run the passage; ``state`` and ``out`` are updated in place. Returns (status, step).
 

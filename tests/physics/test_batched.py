@@ -1,0 +1,189 @@
+"""The batched backend and simulate_batch: per-passage parity with simulate (bit for bit), a diverging
+passage reported in its place, thread-count and process independence, grouping by (model, dt), errors."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import subprocess
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import tbi_env
+from tbi_env.irregularity import Profile
+from tbi_env.physics import batched, solver
+from tbi_env.physics.api import irregularity_range, load_model, passage_geometry
+from tbi_env.physics.errors import DivergenceError, UnderResolvedWarning
+from tbi_env.physics.results import HISTORY_FIELDS
+
+KW = {"model": "small", "dt": 1e-3}
+
+
+def _passages():
+    """Different speeds (so different lengths), bands, seeds, contact models; one wheel-jump case."""
+    return [
+        {"speed_kmh": 200.0, "band": (1.0, 30.0), "seed": 1},
+        {"speed_kmh": 330.0, "band": (0.5, 10.0), "seed": 2, "contact_loss": False},
+        {"speed_kmh": 260.0},  # smooth rail
+        {"speed_kmh": 300.0, "irregularity": _rough(0.002, 300.0)},  # wheels jump
+        {"speed_kmh": 360.0, "band": (1.0, 30.0), "seed": 4},
+    ]
+
+
+def _rough(amp: float, speed_kmh: float = 250.0) -> Profile:
+    """A 2 m sine of amplitude ``amp`` [m] covering the wheel path (1 m: the integration diverges)."""
+    lo, hi = irregularity_range("small", speed_kmh, KW["dt"])
+    x = np.arange(lo - 2.0, hi + 2.0, 0.05)
+    return Profile(x=x, r=amp * np.sin(2 * np.pi * x / 2.0), band=(2.0, 2.0 + 1e-9))
+
+
+def _assert_same(a, b):
+    for f in (*HISTORY_FIELDS, "time", "wheel_x", "on_bridge"):
+        np.testing.assert_array_equal(getattr(a, f), getattr(b, f), err_msg=f)
+    assert a.summary() == b.summary()
+
+
+def _digest(results) -> str:
+    h = hashlib.sha256()
+    for r in results:
+        for f in HISTORY_FIELDS:
+            h.update(np.ascontiguousarray(getattr(r, f)).tobytes())
+    return h.hexdigest()
+
+
+@pytest.fixture(scope="module")
+def singles():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UnderResolvedWarning)
+        return [tbi_env.simulate(**p, **KW) for p in _passages()]
+
+
+def test_simulate_batch__every_passage_bit_for_bit_its_simulate(singles):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UnderResolvedWarning)
+        runs = tbi_env.simulate_batch(_passages(), n_threads=2, **KW)
+    assert len(runs) == len(singles)
+    for r, s in zip(runs, singles, strict=True):
+        _assert_same(r, s)
+    # the wheel-jump case really loses contact, and the passages really differ in length
+    assert runs[3].summary()["contact_lost"]
+    assert len({r.time.size for r in runs}) == len(runs)
+
+
+def test_simulate_batch__independent_of_thread_count_and_order(singles):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UnderResolvedWarning)
+        one = tbi_env.simulate_batch(_passages(), n_threads=1, **KW)
+        three = tbi_env.simulate_batch(_passages(), n_threads=3, **KW)
+        rev = tbi_env.simulate_batch(_passages()[::-1], n_threads=2, **KW)[::-1]
+    assert _digest(one) == _digest(three) == _digest(rev) == _digest(singles)
+
+
+def test_simulate_batch__same_bits_in_a_fresh_process(singles):
+    here = str(Path(__file__).parent)
+    code = (
+        f"import json, sys, warnings; sys.path.insert(0, {here!r}); import test_batched as t, tbi_env;"
+        "warnings.simplefilter('ignore');"
+        "print(json.dumps(t._digest(tbi_env.simulate_batch(t._passages(), n_threads=2, **t.KW))))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert json.loads(out.stdout.strip().splitlines()[-1]) == _digest(singles)
+
+
+def test_simulate_batch__a_diverging_passage_is_reported_in_its_place(singles):
+    ps = _passages()
+    ps.insert(2, {"speed_kmh": 250.0, "irregularity": _rough(1.0)})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UnderResolvedWarning)
+        with pytest.raises(DivergenceError):
+            tbi_env.simulate(**ps[2], **KW)
+        runs = tbi_env.simulate_batch(ps, n_threads=2, **KW)
+        assert isinstance(runs[2], DivergenceError) and runs[2].step > 0
+        others = runs[:2] + runs[3:]
+        for r, s in zip(others, singles, strict=True):
+            _assert_same(r, s)
+        with pytest.raises(DivergenceError):
+            tbi_env.simulate_batch(ps, errors="raise", **KW)
+
+
+def test_simulate_batch__groups_by_model_and_dt():
+    ps = [
+        {"speed_kmh": 250.0, "dt": 1e-3},
+        {"speed_kmh": 250.0, "dt": 5e-4},
+        {"speed_kmh": 300.0, "dt": 1e-3, "model": "paper"},
+        {"speed_kmh": 200.0, "dt": 5e-4, "record_every": 3},
+    ]
+    runs = tbi_env.simulate_batch(ps, model="small")
+    for p, r in zip(ps, runs, strict=True):
+        _assert_same(r, tbi_env.simulate(**{"model": "small", **p}))
+
+
+def test_simulate_batch__other_backends_run_one_by_one(singles):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UnderResolvedWarning)
+        fast = tbi_env.simulate_batch(_passages()[:2], method="fast", **KW)
+    for r, s in zip(fast, singles[:2], strict=True):
+        _assert_same(r, s)
+    assert isinstance(tbi_env.simulate(speed_kmh=260.0, method="batched", **KW), type(singles[0]))
+    _assert_same(tbi_env.simulate(speed_kmh=260.0, method="batched", **KW), singles[2])
+
+
+@pytest.mark.parametrize(
+    ("args", "kwargs", "match"),
+    [
+        (([{"speed_kmh": 250.0}, {"speed_kmh": -1.0}],), {}, r"passages\[1\]: speed_kmh"),
+        (([{"speed_kmh": 250.0, "band": (1.0, 5.0)}],), {}, r"passages\[0\]: band is set"),
+        (([{"speed_kmh": 250.0}],), {"errors": "ignore"}, "errors"),
+        (([{"speed_kmh": 250.0}],), {"method": "gpu"}, "method"),
+        (([{"speed_kmh": 250.0}],), {"n_threads": 0}, "n_threads"),
+    ],
+)
+def test_simulate_batch__bad_input_is_a_valueerror_before_any_work(monkeypatch, args, kwargs, match):
+    def boom(*a, **k):  # pragma: no cover - must not be reached
+        raise AssertionError("a passage ran before the input was checked")
+
+    monkeypatch.setattr(batched, "run_batch", boom)
+    with pytest.raises(ValueError, match=match):
+        tbi_env.simulate_batch(*args, **KW, **kwargs)
+
+
+@pytest.mark.parametrize(
+    ("passages", "kwargs", "match"),
+    [
+        ({"speed_kmh": 250.0}, {}, "sequence of dicts"),
+        ([250.0], {}, r"passages\[0\] must be a dict"),
+        ([{"speed": 250.0}], {}, r"unknown simulate\(\) argument"),
+        ([{"speed_kmh": 250.0}], {"seeds": 3}, "unknown keyword"),
+    ],
+)
+def test_simulate_batch__wrong_types_are_typeerrors(passages, kwargs, match):
+    with pytest.raises(TypeError, match=match):
+        tbi_env.simulate_batch(passages, **KW, **kwargs)
+
+
+def test_simulate_batch__empty_batch():
+    assert tbi_env.simulate_batch([], **KW) == []
+
+
+def test_run_batch__window_false_is_the_full_sweep_reference():
+    m = load_model("small")
+    asm = solver.assembled(m, 1e-3)
+    lanes = []
+    for v in (60.0, 95.0):
+        x0w, n = passage_geometry(m, v, 1e-3)
+        r = np.zeros((n + 1, len(x0w)))
+        lanes.append(batched.LaneInput(speed=v, x0w=x0w, n_steps=n, r=r, contact_loss=True))
+    outs = batched.run_batch(asm, lanes, window=False, n_threads=2)
+    for ln, o in zip(lanes, outs, strict=True):
+        ref = solver.run_passage(
+            asm, speed=ln.speed, x0w=ln.x0w, n_steps=ln.n_steps, r=ln.r, contact_loss=True, window=False
+        )
+        np.testing.assert_array_equal(o.contact_force, ref.contact_force)
+    with pytest.raises(TypeError, match="LaneInput"):
+        batched.run_batch(asm, [{"speed": 1.0}])
+    with pytest.raises(ValueError, match="record_every"):
+        batched.run_batch(asm, lanes, record_every=0)
