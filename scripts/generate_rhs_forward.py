@@ -34,6 +34,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from tbi_env.physics.fma import fma
 from tbi_env.physics.linalg import _U4
 
 '''
@@ -60,8 +61,8 @@ def rhs_block(cols, ind):
         out.append(f"{ind}x = w1[o + np.uint64({k})]")
         out.append(f"{ind}z = w2[o + np.uint64({k})]")
         for i in range(4):
-            out.append(f"{ind}s{i} = s{i} + m{k}_{i} * x")
-            out.append(f"{ind}s{i} = s{i} + c{k}_{i} * z")
+            out.append(f"{ind}s{i} = fma(m{k}_{i}, x, s{i})")
+            out.append(f"{ind}s{i} = fma(c{k}_{i}, z, s{i})")
     out += [
         f"{ind}bs[o + _U4] = s0",
         f"{ind}bs[o + np.uint64(5)] = s1",
@@ -75,16 +76,16 @@ def fwd_step(ind):
     L = []
     for i in range(4):
         L.append(
-            f"{ind}c{i} = FW[b, 0, 0, {i}] * s0 + FW[b, 0, 1, {i}] * s1"
-            f" + FW[b, 0, 2, {i}] * s2 + FW[b, 0, 3, {i}] * s3"
+            f"{ind}c{i} = fma(FW[b, 0, 3, {i}], s3, fma(FW[b, 0, 2, {i}], s2,"
+            f" fma(FW[b, 0, 1, {i}], s1, FW[b, 0, 0, {i}] * s0)))"
         )
     L.append(f"{ind}if narrow[b] & 1:")
     for i in range(4):
-        L.append(f"{ind}    q{i} = (c{i} - FW[b, 1, 2, {i}] * p2) - FW[b, 1, 3, {i}] * p3")
+        L.append(f"{ind}    q{i} = fma(-FW[b, 1, 3, {i}], p3, fma(-FW[b, 1, 2, {i}], p2, c{i}))")
     L.append(f"{ind}else:")
     for i in range(4):
-        L.append(f"{ind}    q{i} = ((c{i} - FW[b, 1, 0, {i}] * p0) - FW[b, 1, 1, {i}] * p1) - (")
-        L.append(f"{ind}        FW[b, 1, 2, {i}] * p2 + FW[b, 1, 3, {i}] * p3")
+        L.append(f"{ind}    q{i} = fma(-FW[b, 1, 1, {i}], p1, fma(-FW[b, 1, 0, {i}], p0, c{i})) - fma(")
+        L.append(f"{ind}        FW[b, 1, 2, {i}], p2, FW[b, 1, 3, {i}] * p3")
         L.append(f"{ind}    )")
     L += [
         f"{ind}y[o + _U4] = q0",
@@ -102,7 +103,7 @@ def fwd_step(ind):
 def generate() -> str:
     """The source of rhs_forward (ends with a newline)."""
     L = [
-        '@njit(cache=True, fastmath={"contract"}, inline="always")',
+        '@njit(cache=True, inline="always")',
         "def rhs_forward(TM, TC, segs, FW, narrow, w1, w2, fx, bs, y, lo, hi):  # pragma: no cover - numba",
         '    """``bs = M w1 + C w2 + fx`` and the forward sweep ``y_b = Dinv_b bs_b − E_b y_{b−1}``'
         " on blocks",

@@ -64,6 +64,7 @@ import numpy as np
 from numba import njit
 
 from tbi_env.physics._generated_rhs import rhs_forward
+from tbi_env.physics.fma import fma
 from tbi_env.physics.linalg import _U1, _U2, _U3, sweep_backward, sweep_backward_update, sweep_forward
 
 G_PAD = 8  # zero columns on each side of the band storage of the rail compliance (read without bounds tests)
@@ -208,20 +209,20 @@ def _chol_solve_small(W, idx, m, g, out, Lm, y, col, rd):  # pragma: no cover - 
             lij = col[i]
             if lij != 0.0:  # an exact zero: subtracting 0 · x changes nothing
                 for k in range(j + _U1, i + _U1):
-                    Lm[i, k] -= lij * col[k]
+                    Lm[i, k] = fma(-lij, col[k], Lm[i, k])
     # forward substitution L z = g (z in y), column by column
     for j in range(um):
         zj = y[j] * rd[j]
         y[j] = zj
         for i in range(j + _U1, um):
-            y[i] -= Lm[i, j] * zj
+            y[i] = fma(-Lm[i, j], zj, y[i])
     # back substitution Lᵀ x = z (x in y), row by row of Lᵀ from the bottom
     for j_ in range(um):
         j = um - _U1 - j_
         xj = y[j] * rd[j]
         y[j] = xj
         for i in range(j):
-            y[i] -= Lm[j, i] * xj
+            y[i] = fma(-Lm[j, i], xj, y[i])
     for i in range(um):
         out[np.uint64(idx[i])] = y[i]
     return True
@@ -265,7 +266,7 @@ def solve_contact(W, g0, active, contact_loss, F, idx, Lw, yw, rw, dw):  # pragm
             else:
                 d = g0[i]
                 for k in range(n):
-                    d -= W[i, k] * F[k]
+                    d = fma(-W[i, k], F[k], d)
                 if d > 0.0:
                     active[i] = True
                     changed = True
@@ -281,7 +282,7 @@ def solve_contact(W, g0, active, contact_loss, F, idx, Lw, yw, rw, dw):  # pragm
             s = g0[i]
             for k in range(n):
                 if k != i:
-                    s -= W[i, k] * F[k]
+                    s = fma(-W[i, k], F[k], s)
             fn = s / W[i, i]
             if fn < 0.0:
                 fn = 0.0
@@ -298,7 +299,249 @@ def solve_contact(W, g0, active, contact_loss, F, idx, Lw, yw, rw, dw):  # pragm
     return -2
 
 
-@njit(cache=True, fastmath={"contract"}, nogil=True)
+# ---------------------------------------------------------------------------------------------------
+# the per-passage parts of a step, shared by the single-passage kernel and the lanes of the batched one
+# (structure vectors are indexed ``row * L + lane``: L = 1, lane = 0 in the single-passage kernel)
+
+
+@njit(cache=True, inline="always")
+def advance_wheels(x0w, speed, t, x_nodes, ew, Nw, onr, chg, eprev, step):  # pragma: no cover - numba
+    """Element ``ew``, shape functions ``Nw`` (n_w, 4) and on-rail flags of every wheelset at time t [s];
+    ``chg``: the wheelset changed element (or left/entered the rail) since the last step (step > 0)."""
+    nn = x_nodes.shape[0]
+    xlo = x_nodes[0]
+    xhi = x_nodes[nn - 1]
+    for j in range(x0w.shape[0]):
+        x = x0w[j] + speed * t
+        e = ew[j]
+        while e < nn - 2 and x > x_nodes[e + 1]:
+            e += 1
+        ew[j] = e
+        if x >= xlo and x <= xhi:
+            onr[j] = True
+            le = x_nodes[e + 1] - x_nodes[e]
+            xi = (x - x_nodes[e]) / le
+            x2 = xi * xi
+            x3 = x2 * xi
+            Nw[j, 0] = 1.0 - 3.0 * x2 + 2.0 * x3
+            Nw[j, 1] = le * (xi - 2.0 * x2 + x3)
+            Nw[j, 2] = 3.0 * x2 - 2.0 * x3
+            Nw[j, 3] = le * (x3 - x2)
+        else:
+            onr[j] = False
+            for p in range(4):
+                Nw[j, p] = 0.0
+        if step > 0:
+            code = e if onr[j] else -1
+            chg[j] = code != eprev[j]
+            eprev[j] = code
+
+
+@njit(cache=True, inline="always")
+def enter_window(u, v, a, w1, w2, coef, b_lo, b_hi, L, lane):  # pragma: no cover - numba
+    """``w1 = a0 u + a2 v + a3 a``, ``w2 = a1 u + a4 v + a5 a`` of blocks b_lo..b_hi entering the window
+    (from their frozen state; the same expressions as the Newmark update of the sweeps)."""
+    a0, a1, a2, a3, a4, a5 = coef[0], coef[1], coef[2], coef[3], coef[4], coef[5]
+    for b in range(b_lo, b_hi + 1):
+        for i in range(4 * b + 4, 4 * b + 8):
+            ix = i * L + lane
+            w1[ix] = fma(a3, a[ix], fma(a2, v[ix], a0 * u[ix]))
+            w2[ix] = fma(a5, a[ix], fma(a4, v[ix], a1 * u[ix]))
+
+
+@njit(cache=True, inline="always")
+def prescribed_loads(fx, rail_pos, ew, Nw, onr, cidx, pres, clear, L, lane):  # pragma: no cover - numba
+    """Moving forces of the wheelsets without contact (``cidx < 0``) into the load ``fx`` [N] (or,
+    ``clear``, their entries back to zero)."""
+    for j in range(cidx.shape[0]):
+        if cidx[j] < 0 and onr[j]:
+            for p in range(4):
+                ix = rail_pos[2 * ew[j] + p] * L + lane
+                fx[ix] = 0.0 if clear else fx[ix] - pres[j] * Nw[j, p]
+
+
+@njit(cache=True, inline="always")
+def train_free(VmT, VcT, qv, uv, vv, av, coef, w1v, w2v, v0):  # pragma: no cover - numba
+    """Contact-free train response ``v0 = q + (A_v⁻¹M_v) w1 + (A_v⁻¹C_v) w2`` (n_veh, nd)."""
+    a0, a1, a2, a3, a4, a5 = coef[0], coef[1], coef[2], coef[3], coef[4], coef[5]
+    for k in range(uv.shape[0]):
+        nd = uv.shape[1]
+        for m in range(nd):
+            w1v[m] = fma(a3, av[k, m], fma(a2, vv[k, m], a0 * uv[k, m]))
+            w2v[m] = fma(a5, av[k, m], fma(a4, vv[k, m], a1 * uv[k, m]))
+        for i in range(nd):
+            v0[k, i] = qv[k, i]
+        for m in range(nd):
+            x1 = w1v[m]
+            x2 = w2v[m]
+            for i in range(nd):
+                v0[k, i] = fma(VcT[k, m, i], x2, fma(VmT[k, m, i], x1, v0[k, i]))
+
+
+@njit(cache=True, inline="always")
+def contact_span(cidx, onr, ew, node_block, bhi):  # pragma: no cover - numba
+    """(rear, front): blocks of the rearmost and frontmost rail nodes under a wheelset in contact
+    (rear = bhi + 1, front = -1 if none is on the rail)."""
+    rear = bhi + 1
+    front = -1
+    for j in range(cidx.shape[0]):
+        if cidx[j] >= 0 and onr[j]:
+            rear = min(rear, node_block[ew[j]])
+            front = max(front, node_block[ew[j] + 1])
+    return rear, front
+
+
+@njit(cache=True, inline="always")
+def contact_gap(rr_row, v0, c_veh, c_dof, uws, wheel_of_c, onr, ew, Nw, u0, rail_pos, g0, L, lane):  # pragma: no cover
+    """Contact-free compression ``g0 = N u0 + r − y_w0`` [m] of every contact wheelset."""
+    for c in range(c_veh.shape[0]):
+        j = wheel_of_c[c]
+        s = rr_row[j] - v0[c_veh[c], c_dof[c]] - uws[c]
+        if onr[j]:
+            b0 = 2 * ew[j]
+            for p in range(4):
+                s = fma(Nw[j, p], u0[rail_pos[b0 + p] * L + lane], s)
+        g0[c] = s
+
+
+@njit(cache=True, inline="always")
+def contact_matrix(Hc, Ginv, wheel_of_c, ew, onr, chg, Nw, near, Gb, W, kH):  # pragma: no cover - numba
+    """``W = G + H + I/k_H`` [m/N] at the wheelsets' positions (``Gb``, ``near``: cached 4 × 4 blocks of
+    the rail compliance per wheel pair, re-read when a wheel changed element)."""
+    nc = Hc.shape[0]
+    gw = (Ginv.shape[1] - 1 - 2 * G_PAD) // 2
+    # (unsigned indices: no negative-index handling in this 210-pair loop)
+    for c_ in range(nc):
+        c = np.uint64(c_)
+        j = np.uint64(wheel_of_c[c])
+        onj = onr[j]
+        chj = chg[j]
+        bj = 2 * ew[j]
+        n0 = Nw[j, 0]
+        n1 = Nw[j, 1]
+        n2 = Nw[j, 2]
+        n3 = Nw[j, 3]
+        for d_ in range(c_, nc):
+            d = np.uint64(d_)
+            jj = np.uint64(wheel_of_c[d])
+            s = Hc[c, d]
+            if onj and onr[jj]:
+                bk = 2 * ew[jj]
+                if chj or chg[jj]:
+                    # the pair's 4 × 4 block G[bj + p, bk + q]; beyond the band it is zero. Read from
+                    # the rows of the wheel that stayed in its element (G is symmetric): those rows are
+                    # in cache from earlier steps, the new element's rows of the table mostly are not.
+                    near[c, d] = abs(bk - bj) <= gw + G_PAD - 3
+                    if near[c, d]:
+                        if chg[jj] and not chj:
+                            for p in range(4):
+                                r_ = np.uint64(bj + p)
+                                col = np.uint64(bk - bj - p + gw + G_PAD)
+                                Gb[c, d, p, 0] = Ginv[r_, col]
+                                Gb[c, d, p, 1] = Ginv[r_, col + _U1]
+                                Gb[c, d, p, 2] = Ginv[r_, col + _U2]
+                                Gb[c, d, p, 3] = Ginv[r_, col + _U3]
+                        else:
+                            for q in range(4):
+                                r_ = np.uint64(bk + q)
+                                col = np.uint64(bj - bk - q + gw + G_PAD)
+                                Gb[c, d, 0, q] = Ginv[r_, col]
+                                Gb[c, d, 1, q] = Ginv[r_, col + _U1]
+                                Gb[c, d, 2, q] = Ginv[r_, col + _U2]
+                                Gb[c, d, 3, q] = Ginv[r_, col + _U3]
+                if near[c, d]:
+                    t0 = fma(n3, Gb[c, d, 3, 0], fma(n2, Gb[c, d, 2, 0], fma(n1, Gb[c, d, 1, 0], n0 * Gb[c, d, 0, 0])))
+                    t1 = fma(n3, Gb[c, d, 3, 1], fma(n2, Gb[c, d, 2, 1], fma(n1, Gb[c, d, 1, 1], n0 * Gb[c, d, 0, 1])))
+                    t2 = fma(n3, Gb[c, d, 3, 2], fma(n2, Gb[c, d, 2, 2], fma(n1, Gb[c, d, 1, 2], n0 * Gb[c, d, 0, 2])))
+                    t3 = fma(n3, Gb[c, d, 3, 3], fma(n2, Gb[c, d, 2, 3], fma(n1, Gb[c, d, 1, 3], n0 * Gb[c, d, 0, 3])))
+                    s = s + (fma(t1, Nw[jj, 1], t0 * Nw[jj, 0]) + fma(t3, Nw[jj, 3], t2 * Nw[jj, 2]))
+            W[c, d] = s
+            W[d, c] = s
+        W[c, c] += 1.0 / kH
+
+
+@njit(cache=True, inline="always")
+def contact_forces(cidx, pres, Fc, Fall, onr, ew, Nw, bs, rail_pos, L, lane):  # pragma: no cover - numba
+    """Wheel-rail forces ``Fall`` [N] of all wheelsets, and ``bs -= Nᵀ F`` for those in contact."""
+    for j in range(cidx.shape[0]):
+        c = cidx[j]
+        f = pres[j] if c < 0 else Fc[c]
+        Fall[j] = f
+        if c >= 0 and onr[j]:
+            b0 = 2 * ew[j]
+            for p in range(4):
+                ix = rail_pos[b0 + p] * L + lane
+                bs[ix] = fma(-f, Nw[j, p], bs[ix])
+
+
+@njit(cache=True, inline="always")
+def train_update(AvT, c_veh, c_dof, Fc, v0, uv, vv, av, coef):  # pragma: no cover - numba
+    """Train response ``u_v = v0 + A_v⁻¹ Eᵀ F`` and its Newmark velocity and acceleration update."""
+    a0, a2, a3, a6, a7 = coef[0], coef[2], coef[3], coef[6], coef[7]
+    nd = uv.shape[1]
+    for c in range(c_veh.shape[0]):
+        k = c_veh[c]
+        for i in range(nd):
+            v0[k, i] = fma(AvT[k, c_dof[c], i], Fc[c], v0[k, i])
+    for k in range(uv.shape[0]):
+        for i in range(nd):
+            s = v0[k, i]
+            an = fma(-a3, av[k, i], fma(-a2, vv[k, i], a0 * (s - uv[k, i])))
+            vv[k, i] = fma(a7, an, fma(a6, av[k, i], vv[k, i]))
+            av[k, i] = an
+            uv[k, i] = s
+
+
+@njit(cache=True, inline="always")
+def diverged(Fall, uv, u, mid_b, limit_F, limit_u, full, bhi, L, lane):  # pragma: no cover - numba
+    """Any contact force beyond ``limit_F`` [N], train or mid-span displacement beyond ``limit_u`` [m]
+    (``full``: also any structure DOF in blocks 0..bhi), or a non-finite value among them."""
+    bad = False
+    for j in range(Fall.shape[0]):
+        if not abs(Fall[j]) < limit_F:
+            bad = True
+    for k in range(uv.shape[0]):
+        for i in range(uv.shape[1]):
+            if not abs(uv[k, i]) < limit_u:
+                bad = True
+    for s_ in range(mid_b.shape[0]):
+        if not abs(u[mid_b[s_] * L + lane]) < limit_u:
+            bad = True
+    if full:
+        for i in range(4, 4 * bhi + 8):
+            if not abs(u[i * L + lane]) < limit_u:
+                bad = True
+    return bad
+
+
+@njit(cache=True, inline="always")
+def record(o_bd, o_ba, o_ra, o_rel, o_cb, o_F, o_sep, rec, u, a, av, Fall, uv, uws, rr_row, mid_b, mid_r,
+           body_local, cidx, c_veh, c_dof, onr, ew, Nw, rail_pos, L, lane):  # pragma: no cover - numba
+    """Row ``rec`` of the outputs (the arrays of :class:`Outputs`, in its order)."""
+    for s_ in range(mid_b.shape[0]):
+        ib = mid_b[s_] * L + lane
+        ir = mid_r[s_] * L + lane
+        o_bd[rec, s_] = u[ib]
+        o_ba[rec, s_] = a[ib]
+        o_ra[rec, s_] = a[ir]
+        o_rel[rec, s_] = u[ir] - u[ib]
+    for k in range(av.shape[0]):
+        o_cb[rec, k] = av[k, body_local] if body_local >= 0 else 0.0
+    for j in range(Fall.shape[0]):
+        o_F[rec, j] = Fall[j]
+        c = cidx[j]
+        if c >= 0:
+            yr = 0.0
+            if onr[j]:
+                b0 = 2 * ew[j]
+                for p in range(4):
+                    yr = fma(Nw[j, p], u[rail_pos[b0 + p] * L + lane], yr)
+            o_sep[rec, j] = uv[c_veh[c], c_dof[c]] + uws[c] - yr - rr_row[j]
+        else:
+            o_sep[rec, j] = 0.0
+
+
+@njit(cache=True, nogil=True)
 def passage_kernel(factor, track, train, passage, state, out):  # pragma: no cover - numba
     """Run the passage; ``state`` and ``out`` are updated in place. Returns (status, step).
 
@@ -331,14 +574,8 @@ def passage_kernel(factor, track, train, passage, state, out):  # pragma: no cov
     limit_u, limit_F = passage.limit_u, passage.limit_F
     u, v, a, uv, vv, av = state.u, state.v, state.a, state.uv, state.vv, state.av
     Fall, active = state.Fall, state.active
-    o_bd, o_ba, o_ra, o_rel = (
-        out.bridge_displacement,
-        out.bridge_acceleration,
-        out.rail_acceleration,
-        out.rail_bridge_displacement,
-    )
+    o_bd, o_ba, o_ra, o_rel = out.bridge_displacement, out.bridge_acceleration, out.rail_acceleration, out.rail_bridge_displacement
     o_cb, o_F, o_sep = out.carbody_acceleration, out.contact_force, out.separation
-    a0, a1, a2, a3, a4, a5, a6, a7 = coef[0], coef[1], coef[2], coef[3], coef[4], coef[5], coef[6], coef[7]
     ns = u.shape[0]
     nveh = uv.shape[0]
     nd = uv.shape[1]
@@ -346,8 +583,6 @@ def passage_kernel(factor, track, train, passage, state, out):  # pragma: no cov
     nc = c_veh.shape[0]
     nn = x_nodes.shape[0]
     nb = FD.shape[0]
-    n_spans = mid_b.shape[0]
-    gw = (Ginv.shape[1] - 1 - 2 * G_PAD) // 2
     w1 = np.zeros(ns)
     w2 = np.zeros(ns)
     bs = np.zeros(ns)
@@ -377,12 +612,8 @@ def passage_kernel(factor, track, train, passage, state, out):  # pragma: no cov
     for j in range(nw):
         if cidx[j] >= 0:
             wheel_of_c[cidx[j]] = j
-    xlo = x_nodes[0]
-    xhi = x_nodes[nn - 1]
-    xmin0 = x0w[0]
     xmax0 = x0w[0]
     for j in range(nw):
-        xmin0 = min(xmin0, x0w[j])
         xmax0 = max(xmax0, x0w[j])
     for j in range(nw):  # initial element of each wheel
         e = 0
@@ -407,166 +638,38 @@ def passage_kernel(factor, track, train, passage, state, out):  # pragma: no cov
                 nhi += 1
             bhi = node_block[nhi]
         # ---- wheel positions, elements and shape functions at t ----
-        for j in range(nw):
-            x = x0w[j] + speed * t
-            e = ew[j]
-            while e < nn - 2 and x > x_nodes[e + 1]:
-                e += 1
-            ew[j] = e
-            if x >= xlo and x <= xhi:
-                onr[j] = True
-                l = x_nodes[e + 1] - x_nodes[e]
-                xi = (x - x_nodes[e]) / l
-                x2 = xi * xi
-                x3 = x2 * xi
-                Nw[j, 0] = 1.0 - 3.0 * x2 + 2.0 * x3
-                Nw[j, 1] = l * (xi - 2.0 * x2 + x3)
-                Nw[j, 2] = 3.0 * x2 - 2.0 * x3
-                Nw[j, 3] = l * (x3 - x2)
-            else:
-                onr[j] = False
-                for p in range(4):
-                    Nw[j, p] = 0.0
-            if step > 0:
-                code = e if onr[j] else -1
-                chg[j] = code != eprev[j]
-                eprev[j] = code
+        advance_wheels(x0w, speed, t, x_nodes, ew, Nw, onr, chg, eprev, step)
         if step > 0:
             # ---- 1. effective loads (+ forward sweep of the contact-free solve) ----
             wtop = min(bhi + 1, nb - 1)
-            while wv_hi < wtop:  # blocks entering the window: w from their (frozen) state
-                wv_hi += 1
-                for i in range(4 * wv_hi + 4, 4 * wv_hi + 8):
-                    w1[i] = a0 * u[i] + a2 * v[i] + a3 * a[i]
-                    w2[i] = a1 * u[i] + a4 * v[i] + a5 * a[i]
-            for j in range(nw):
-                if cidx[j] < 0 and onr[j]:
-                    for p in range(4):
-                        fx[rail_pos[2 * ew[j] + p]] -= pres[j] * Nw[j, p]
+            if wv_hi < wtop:  # blocks entering the window: w from their (frozen) state
+                enter_window(u, v, a, w1, w2, coef, wv_hi + 1, wtop, 1, 0)
+                wv_hi = wtop
+            prescribed_loads(fx, rail_pos, ew, Nw, onr, cidx, pres, False, 1, 0)
             rhs_forward(TM, TC, segs, FW, narrow, w1, w2, fx, bs, un, blo, bhi)
-            for j in range(nw):
-                if cidx[j] < 0 and onr[j]:
-                    for p in range(4):
-                        fx[rail_pos[2 * ew[j] + p]] = 0.0
+            prescribed_loads(fx, rail_pos, ew, Nw, onr, cidx, pres, True, 1, 0)
             # train: contact-free response v0 = A_v⁻¹(g + M_v w1 + C_v w2) = q + (A_v⁻¹M_v) w1 + (A_v⁻¹C_v) w2
-            for k in range(nveh):
-                for m in range(nd):
-                    w1v[m] = a0 * uv[k, m] + a2 * vv[k, m] + a3 * av[k, m]
-                    w2v[m] = a1 * uv[k, m] + a4 * vv[k, m] + a5 * av[k, m]
-                for i in range(nd):
-                    v0[k, i] = qv[k, i]
-                for m in range(nd):
-                    x1 = w1v[m]
-                    x2 = w2v[m]
-                    for i in range(nd):
-                        v0[k, i] += VmT[k, m, i] * x1 + VcT[k, m, i] * x2
+            train_free(VmT, VcT, qv, uv, vv, av, coef, w1v, w2v, v0)
             # ---- 2. contact-free structure response, only where the contact problem reads it ----
             # (blocks from the rearmost wheel in contact up: the backward sweep from bhi down to
             # there gives exactly the values of the full solve)
             # The backward sweep starts ``reach[0]`` blocks ahead of the front wheel in contact (x = 0
             # beyond): a value there couples to those at the wheels by less than REACH_TOL (relative),
             # far below rounding.
-            rear = bhi + 1
-            front = -1
-            for j in range(nw):
-                if cidx[j] >= 0 and onr[j]:
-                    rear = min(rear, node_block[ew[j]])
-                    front = max(front, node_block[ew[j] + 1])
+            rear, front = contact_span(cidx, onr, ew, node_block, bhi)
             hb = min(bhi, front + reach[0])
             hf = min(bhi, front + reach[1])
             if rear <= bhi:
                 sweep_backward(FD, narrow, un, u0, rear, hb)
             # ---- 3. contact problem ----
-            for c in range(nc):
-                j = wheel_of_c[c]
-                s = rr[step, j] - v0[c_veh[c], c_dof[c]] - uws[c]
-                if onr[j]:
-                    b0 = 2 * ew[j]
-                    for p in range(4):
-                        s += Nw[j, p] * u0[rail_pos[b0 + p]]
-                g0[c] = s
-            # (unsigned indices below: no negative-index handling in this 210-pair loop)
-            for c_ in range(nc):
-                c = np.uint64(c_)
-                j = np.uint64(wheel_of_c[c])
-                onj = onr[j]
-                chj = chg[j]
-                bj = 2 * ew[j]
-                n0 = Nw[j, 0]
-                n1 = Nw[j, 1]
-                n2 = Nw[j, 2]
-                n3 = Nw[j, 3]
-                for d_ in range(c_, nc):
-                    d = np.uint64(d_)
-                    jj = np.uint64(wheel_of_c[d])
-                    s = Hc[c, d]
-                    if onj and onr[jj]:
-                        bk = 2 * ew[jj]
-                        if chj or chg[jj]:
-                            # the pair's 4 × 4 block G[bj + p, bk + q]; beyond the band it is zero.
-                            # Read from the rows of the wheel that stayed in its element (G is
-                            # symmetric): those rows are in cache from earlier steps, the new
-                            # element's rows of the 6 MB table mostly are not.
-                            near[c, d] = abs(bk - bj) <= gw + G_PAD - 3
-                            if near[c, d]:
-                                if chg[jj] and not chj:
-                                    for p in range(4):
-                                        r_ = np.uint64(bj + p)
-                                        col = np.uint64(bk - bj - p + gw + G_PAD)
-                                        Gb[c, d, p, 0] = Ginv[r_, col]
-                                        Gb[c, d, p, 1] = Ginv[r_, col + _U1]
-                                        Gb[c, d, p, 2] = Ginv[r_, col + _U2]
-                                        Gb[c, d, p, 3] = Ginv[r_, col + _U3]
-                                else:
-                                    for q in range(4):
-                                        r_ = np.uint64(bk + q)
-                                        col = np.uint64(bj - bk - q + gw + G_PAD)
-                                        Gb[c, d, 0, q] = Ginv[r_, col]
-                                        Gb[c, d, 1, q] = Ginv[r_, col + _U1]
-                                        Gb[c, d, 2, q] = Ginv[r_, col + _U2]
-                                        Gb[c, d, 3, q] = Ginv[r_, col + _U3]
-                        if near[c, d]:
-                            t0 = (
-                                n0 * Gb[c, d, 0, 0]
-                                + n1 * Gb[c, d, 1, 0]
-                                + n2 * Gb[c, d, 2, 0]
-                                + n3 * Gb[c, d, 3, 0]
-                            )
-                            t1 = (
-                                n0 * Gb[c, d, 0, 1]
-                                + n1 * Gb[c, d, 1, 1]
-                                + n2 * Gb[c, d, 2, 1]
-                                + n3 * Gb[c, d, 3, 1]
-                            )
-                            t2 = (
-                                n0 * Gb[c, d, 0, 2]
-                                + n1 * Gb[c, d, 1, 2]
-                                + n2 * Gb[c, d, 2, 2]
-                                + n3 * Gb[c, d, 3, 2]
-                            )
-                            t3 = (
-                                n0 * Gb[c, d, 0, 3]
-                                + n1 * Gb[c, d, 1, 3]
-                                + n2 * Gb[c, d, 2, 3]
-                                + n3 * Gb[c, d, 3, 3]
-                            )
-                            s += (t0 * Nw[jj, 0] + t1 * Nw[jj, 1]) + (t2 * Nw[jj, 2] + t3 * Nw[jj, 3])
-                    W[c, d] = s
-                    W[d, c] = s
-                W[c, c] += 1.0 / kH
+            contact_gap(rr[step], v0, c_veh, c_dof, uws, wheel_of_c, onr, ew, Nw, u0, rail_pos, g0, 1, 0)
+            contact_matrix(Hc, Ginv, wheel_of_c, ew, onr, chg, Nw, near, Gb, W, kH)
             if nc > 0:
                 it = solve_contact(W, g0, active, contact_loss, Fc, idx_w, L_w, y_w, r_w, d_w)
                 if it < 0:
                     return 2, step
             # ---- 4. updates ----
-            for j in range(nw):
-                c = cidx[j]
-                f = pres[j] if c < 0 else Fc[c]
-                Fall[j] = f
-                if c >= 0 and onr[j]:
-                    b0 = 2 * ew[j]
-                    for p in range(4):
-                        bs[rail_pos[b0 + p]] -= f * Nw[j, p]
+            contact_forces(cidx, pres, Fc, Fall, onr, ew, Nw, bs, rail_pos, 1, 0)
             # u = A⁻¹(b − Nᵀ F): the forward sweep of b − Nᵀ F equals that of b (kept in un) before
             # the rearmost contact block, so it restarts there; then the backward sweep and update.
             # (beyond ``reach[1]`` blocks ahead of the front wheel the change by Nᵀ F has decayed below
@@ -574,55 +677,13 @@ def passage_kernel(factor, track, train, passage, state, out):  # pragma: no cov
             if rear <= bhi:
                 sweep_forward(FW, narrow, bs, un, rear, hf, True)
             sweep_backward_update(FD, narrow, un, u, v, a, w1, w2, coef, blo, bhi)
-            for c in range(nc):
-                k = c_veh[c]
-                for i in range(nd):
-                    v0[k, i] += AvT[k, c_dof[c], i] * Fc[c]
-            for k in range(nveh):
-                for i in range(nd):
-                    s = v0[k, i]
-                    an = a0 * (s - uv[k, i]) - a2 * vv[k, i] - a3 * av[k, i]
-                    vv[k, i] = vv[k, i] + a6 * av[k, i] + a7 * an
-                    av[k, i] = an
-                    uv[k, i] = s
+            train_update(AvT, c_veh, c_dof, Fc, v0, uv, vv, av, coef)
             # ---- divergence check ----
-            bad = False
-            for j in range(nw):
-                if not abs(Fall[j]) < limit_F:
-                    bad = True
-            for k in range(nveh):
-                for i in range(nd):
-                    if not abs(uv[k, i]) < limit_u:
-                        bad = True
-            for s_ in range(n_spans):
-                if not abs(u[mid_b[s_]]) < limit_u:
-                    bad = True
-            if step % 32 == 0:
-                for i in range(4 * blo + 4, 4 * bhi + 8):
-                    if not abs(u[i]) < limit_u:
-                        bad = True
-            if bad:
+            if diverged(Fall, uv, u, mid_b, limit_F, limit_u, step % 32 == 0, bhi, 1, 0):
                 return 1, step
         # ---- record ----
         if step % rec_every == 0:
-            for s_ in range(n_spans):
-                o_bd[rec, s_] = u[mid_b[s_]]
-                o_ba[rec, s_] = a[mid_b[s_]]
-                o_ra[rec, s_] = a[mid_r[s_]]
-                o_rel[rec, s_] = u[mid_r[s_]] - u[mid_b[s_]]
-            for k in range(nveh):
-                o_cb[rec, k] = av[k, body_local] if body_local >= 0 else 0.0
-            for j in range(nw):
-                o_F[rec, j] = Fall[j]
-                c = cidx[j]
-                if c >= 0:
-                    yr = 0.0
-                    if onr[j]:
-                        b0 = 2 * ew[j]
-                        for p in range(4):
-                            yr += Nw[j, p] * u[rail_pos[b0 + p]]
-                    o_sep[rec, j] = uv[c_veh[c], c_dof[c]] + uws[c] - yr - rr[step, j]
-                else:
-                    o_sep[rec, j] = 0.0
+            record(o_bd, o_ba, o_ra, o_rel, o_cb, o_F, o_sep, rec, u, a, av, Fall, uv, uws, rr[step], mid_b, mid_r,
+                   body_local, cidx, c_veh, c_dof, onr, ew, Nw, rail_pos, 1, 0)
             rec += 1
     return 0, n_steps

@@ -24,6 +24,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from tbi_env.physics.fma import fma
+
 from tbi_env.physics.structure import Structure
 
 BS = 4  # block size
@@ -288,7 +290,7 @@ def forward_arrays(FD: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(np.transpose(FD[:, 0:2], (0, 1, 3, 2)))
 
 
-@njit(cache=True, fastmath={"contract"}, inline="always")
+@njit(cache=True, inline="always")
 def sweep_forward(FW, narrow, src, y, lo, hi, cont):  # pragma: no cover - numba
     """Forward sweep ``y_b = Dinv_b src_b − E_b y_{b−1}`` on blocks lo..hi (ghost-padded vectors).
 
@@ -314,27 +316,27 @@ def sweep_forward(FW, narrow, src, y, lo, hi, cont):  # pragma: no cover - numba
         x1 = src[o + _U1]
         x2 = src[o + _U2]
         x3 = src[o + _U3]
-        c0 = FW[ub, 0, 0, 0] * x0 + FW[ub, 0, 1, 0] * x1 + FW[ub, 0, 2, 0] * x2 + FW[ub, 0, 3, 0] * x3
-        c1 = FW[ub, 0, 0, 1] * x0 + FW[ub, 0, 1, 1] * x1 + FW[ub, 0, 2, 1] * x2 + FW[ub, 0, 3, 1] * x3
-        c2 = FW[ub, 0, 0, 2] * x0 + FW[ub, 0, 1, 2] * x1 + FW[ub, 0, 2, 2] * x2 + FW[ub, 0, 3, 2] * x3
-        c3 = FW[ub, 0, 0, 3] * x0 + FW[ub, 0, 1, 3] * x1 + FW[ub, 0, 2, 3] * x2 + FW[ub, 0, 3, 3] * x3
+        c0 = fma(FW[ub, 0, 3, 0], x3, fma(FW[ub, 0, 2, 0], x2, fma(FW[ub, 0, 1, 0], x1, FW[ub, 0, 0, 0] * x0)))
+        c1 = fma(FW[ub, 0, 3, 1], x3, fma(FW[ub, 0, 2, 1], x2, fma(FW[ub, 0, 1, 1], x1, FW[ub, 0, 0, 1] * x0)))
+        c2 = fma(FW[ub, 0, 3, 2], x3, fma(FW[ub, 0, 2, 2], x2, fma(FW[ub, 0, 1, 2], x1, FW[ub, 0, 0, 2] * x0)))
+        c3 = fma(FW[ub, 0, 3, 3], x3, fma(FW[ub, 0, 2, 3], x2, fma(FW[ub, 0, 1, 3], x1, FW[ub, 0, 0, 3] * x0)))
         if narrow[ub] & 1:
-            q0 = (c0 - FW[ub, 1, 2, 0] * p2) - FW[ub, 1, 3, 0] * p3
-            q1 = (c1 - FW[ub, 1, 2, 1] * p2) - FW[ub, 1, 3, 1] * p3
-            q2 = (c2 - FW[ub, 1, 2, 2] * p2) - FW[ub, 1, 3, 2] * p3
-            q3 = (c3 - FW[ub, 1, 2, 3] * p2) - FW[ub, 1, 3, 3] * p3
+            q0 = fma(-FW[ub, 1, 3, 0], p3, fma(-FW[ub, 1, 2, 0], p2, c0))
+            q1 = fma(-FW[ub, 1, 3, 1], p3, fma(-FW[ub, 1, 2, 1], p2, c1))
+            q2 = fma(-FW[ub, 1, 3, 2], p3, fma(-FW[ub, 1, 2, 2], p2, c2))
+            q3 = fma(-FW[ub, 1, 3, 3], p3, fma(-FW[ub, 1, 2, 3], p2, c3))
         else:
-            q0 = ((c0 - FW[ub, 1, 0, 0] * p0) - FW[ub, 1, 1, 0] * p1) - (
-                FW[ub, 1, 2, 0] * p2 + FW[ub, 1, 3, 0] * p3
+            q0 = fma(-FW[ub, 1, 1, 0], p1, fma(-FW[ub, 1, 0, 0], p0, c0)) - fma(
+                FW[ub, 1, 2, 0], p2, FW[ub, 1, 3, 0] * p3
             )
-            q1 = ((c1 - FW[ub, 1, 0, 1] * p0) - FW[ub, 1, 1, 1] * p1) - (
-                FW[ub, 1, 2, 1] * p2 + FW[ub, 1, 3, 1] * p3
+            q1 = fma(-FW[ub, 1, 1, 1], p1, fma(-FW[ub, 1, 0, 1], p0, c1)) - fma(
+                FW[ub, 1, 2, 1], p2, FW[ub, 1, 3, 1] * p3
             )
-            q2 = ((c2 - FW[ub, 1, 0, 2] * p0) - FW[ub, 1, 1, 2] * p1) - (
-                FW[ub, 1, 2, 2] * p2 + FW[ub, 1, 3, 2] * p3
+            q2 = fma(-FW[ub, 1, 1, 2], p1, fma(-FW[ub, 1, 0, 2], p0, c2)) - fma(
+                FW[ub, 1, 2, 2], p2, FW[ub, 1, 3, 2] * p3
             )
-            q3 = ((c3 - FW[ub, 1, 0, 3] * p0) - FW[ub, 1, 1, 3] * p1) - (
-                FW[ub, 1, 2, 3] * p2 + FW[ub, 1, 3, 3] * p3
+            q3 = fma(-FW[ub, 1, 1, 3], p1, fma(-FW[ub, 1, 0, 3], p0, c3)) - fma(
+                FW[ub, 1, 2, 3], p2, FW[ub, 1, 3, 3] * p3
             )
         y[o] = q0
         y[o + _U1] = q1
@@ -346,7 +348,7 @@ def sweep_forward(FW, narrow, src, y, lo, hi, cont):  # pragma: no cover - numba
         p3 = q3
 
 
-@njit(cache=True, fastmath={"contract"}, inline="always")
+@njit(cache=True, inline="always")
 def sweep_backward(FD, narrow, y, x, lo, hi):  # pragma: no cover - numba
     """Backward sweep ``x_b = Dinv_bᵀ y_b − F_b x_{b+1}`` from block hi down to lo (x_{hi+1} = 0).
 
@@ -364,27 +366,27 @@ def sweep_backward(FD, narrow, y, x, lo, hi):  # pragma: no cover - numba
         y1 = y[o + _U1]
         y2 = y[o + _U2]
         y3 = y[o + _U3]
-        c0 = FD[b, 0, 0, 0] * y0 + FD[b, 0, 1, 0] * y1 + FD[b, 0, 2, 0] * y2 + FD[b, 0, 3, 0] * y3
-        c1 = FD[b, 0, 1, 1] * y1 + FD[b, 0, 2, 1] * y2 + FD[b, 0, 3, 1] * y3
-        c2 = FD[b, 0, 2, 2] * y2 + FD[b, 0, 3, 2] * y3
+        c0 = fma(FD[b, 0, 3, 0], y3, fma(FD[b, 0, 2, 0], y2, fma(FD[b, 0, 1, 0], y1, FD[b, 0, 0, 0] * y0)))
+        c1 = fma(FD[b, 0, 3, 1], y3, fma(FD[b, 0, 2, 1], y2, FD[b, 0, 1, 1] * y1))
+        c2 = fma(FD[b, 0, 3, 2], y3, FD[b, 0, 2, 2] * y2)
         c3 = FD[b, 0, 3, 3] * y3
         if narrow[b] & 2:
-            q0 = (c0 - FD[b, 2, 0, 0] * p0) - FD[b, 2, 0, 1] * p1
-            q1 = (c1 - FD[b, 2, 1, 0] * p0) - FD[b, 2, 1, 1] * p1
-            q2 = (c2 - FD[b, 2, 2, 0] * p0) - FD[b, 2, 2, 1] * p1
-            q3 = (c3 - FD[b, 2, 3, 0] * p0) - FD[b, 2, 3, 1] * p1
+            q0 = fma(-FD[b, 2, 0, 1], p1, fma(-FD[b, 2, 0, 0], p0, c0))
+            q1 = fma(-FD[b, 2, 1, 1], p1, fma(-FD[b, 2, 1, 0], p0, c1))
+            q2 = fma(-FD[b, 2, 2, 1], p1, fma(-FD[b, 2, 2, 0], p0, c2))
+            q3 = fma(-FD[b, 2, 3, 1], p1, fma(-FD[b, 2, 3, 0], p0, c3))
         else:
-            q0 = ((c0 - FD[b, 2, 0, 0] * p0) - FD[b, 2, 0, 1] * p1) - (
-                FD[b, 2, 0, 2] * p2 + FD[b, 2, 0, 3] * p3
+            q0 = fma(-FD[b, 2, 0, 1], p1, fma(-FD[b, 2, 0, 0], p0, c0)) - fma(
+                FD[b, 2, 0, 2], p2, FD[b, 2, 0, 3] * p3
             )
-            q1 = ((c1 - FD[b, 2, 1, 0] * p0) - FD[b, 2, 1, 1] * p1) - (
-                FD[b, 2, 1, 2] * p2 + FD[b, 2, 1, 3] * p3
+            q1 = fma(-FD[b, 2, 1, 1], p1, fma(-FD[b, 2, 1, 0], p0, c1)) - fma(
+                FD[b, 2, 1, 2], p2, FD[b, 2, 1, 3] * p3
             )
-            q2 = ((c2 - FD[b, 2, 2, 0] * p0) - FD[b, 2, 2, 1] * p1) - (
-                FD[b, 2, 2, 2] * p2 + FD[b, 2, 2, 3] * p3
+            q2 = fma(-FD[b, 2, 2, 1], p1, fma(-FD[b, 2, 2, 0], p0, c2)) - fma(
+                FD[b, 2, 2, 2], p2, FD[b, 2, 2, 3] * p3
             )
-            q3 = ((c3 - FD[b, 2, 3, 0] * p0) - FD[b, 2, 3, 1] * p1) - (
-                FD[b, 2, 3, 2] * p2 + FD[b, 2, 3, 3] * p3
+            q3 = fma(-FD[b, 2, 3, 1], p1, fma(-FD[b, 2, 3, 0], p0, c3)) - fma(
+                FD[b, 2, 3, 2], p2, FD[b, 2, 3, 3] * p3
             )
         x[o] = q0
         x[o + _U1] = q1
@@ -396,7 +398,7 @@ def sweep_backward(FD, narrow, y, x, lo, hi):  # pragma: no cover - numba
         p3 = q3
 
 
-@njit(cache=True, fastmath={"contract"}, inline="always")
+@njit(cache=True, inline="always")
 def sweep_backward_update(FD, narrow, y, u, v, a, w1, w2, coef, lo, hi):  # pragma: no cover - numba
     """:func:`sweep_backward` of ``y`` fused with the Newmark update of (u, v, a) and the next
     step's ``w1 = a0 u + a2 v + a3 a``, ``w2 = a1 u + a4 v + a5 a`` of each block."""
@@ -412,40 +414,40 @@ def sweep_backward_update(FD, narrow, y, u, v, a, w1, w2, coef, lo, hi):  # prag
         y1 = y[o + _U1]
         y2 = y[o + _U2]
         y3 = y[o + _U3]
-        c0 = FD[b, 0, 0, 0] * y0 + FD[b, 0, 1, 0] * y1 + FD[b, 0, 2, 0] * y2 + FD[b, 0, 3, 0] * y3
-        c1 = FD[b, 0, 1, 1] * y1 + FD[b, 0, 2, 1] * y2 + FD[b, 0, 3, 1] * y3
-        c2 = FD[b, 0, 2, 2] * y2 + FD[b, 0, 3, 2] * y3
+        c0 = fma(FD[b, 0, 3, 0], y3, fma(FD[b, 0, 2, 0], y2, fma(FD[b, 0, 1, 0], y1, FD[b, 0, 0, 0] * y0)))
+        c1 = fma(FD[b, 0, 3, 1], y3, fma(FD[b, 0, 2, 1], y2, FD[b, 0, 1, 1] * y1))
+        c2 = fma(FD[b, 0, 3, 2], y3, FD[b, 0, 2, 2] * y2)
         c3 = FD[b, 0, 3, 3] * y3
         if narrow[b] & 2:
-            q0 = (c0 - FD[b, 2, 0, 0] * p0) - FD[b, 2, 0, 1] * p1
-            q1 = (c1 - FD[b, 2, 1, 0] * p0) - FD[b, 2, 1, 1] * p1
-            q2 = (c2 - FD[b, 2, 2, 0] * p0) - FD[b, 2, 2, 1] * p1
-            q3 = (c3 - FD[b, 2, 3, 0] * p0) - FD[b, 2, 3, 1] * p1
+            q0 = fma(-FD[b, 2, 0, 1], p1, fma(-FD[b, 2, 0, 0], p0, c0))
+            q1 = fma(-FD[b, 2, 1, 1], p1, fma(-FD[b, 2, 1, 0], p0, c1))
+            q2 = fma(-FD[b, 2, 2, 1], p1, fma(-FD[b, 2, 2, 0], p0, c2))
+            q3 = fma(-FD[b, 2, 3, 1], p1, fma(-FD[b, 2, 3, 0], p0, c3))
         else:
-            q0 = ((c0 - FD[b, 2, 0, 0] * p0) - FD[b, 2, 0, 1] * p1) - (
-                FD[b, 2, 0, 2] * p2 + FD[b, 2, 0, 3] * p3
+            q0 = fma(-FD[b, 2, 0, 1], p1, fma(-FD[b, 2, 0, 0], p0, c0)) - fma(
+                FD[b, 2, 0, 2], p2, FD[b, 2, 0, 3] * p3
             )
-            q1 = ((c1 - FD[b, 2, 1, 0] * p0) - FD[b, 2, 1, 1] * p1) - (
-                FD[b, 2, 1, 2] * p2 + FD[b, 2, 1, 3] * p3
+            q1 = fma(-FD[b, 2, 1, 1], p1, fma(-FD[b, 2, 1, 0], p0, c1)) - fma(
+                FD[b, 2, 1, 2], p2, FD[b, 2, 1, 3] * p3
             )
-            q2 = ((c2 - FD[b, 2, 2, 0] * p0) - FD[b, 2, 2, 1] * p1) - (
-                FD[b, 2, 2, 2] * p2 + FD[b, 2, 2, 3] * p3
+            q2 = fma(-FD[b, 2, 2, 1], p1, fma(-FD[b, 2, 2, 0], p0, c2)) - fma(
+                FD[b, 2, 2, 2], p2, FD[b, 2, 2, 3] * p3
             )
-            q3 = ((c3 - FD[b, 2, 3, 0] * p0) - FD[b, 2, 3, 1] * p1) - (
-                FD[b, 2, 3, 2] * p2 + FD[b, 2, 3, 3] * p3
+            q3 = fma(-FD[b, 2, 3, 1], p1, fma(-FD[b, 2, 3, 0], p0, c3)) - fma(
+                FD[b, 2, 3, 2], p2, FD[b, 2, 3, 3] * p3
             )
         p0 = q0
         p1 = q1
         p2 = q2
         p3 = q3
-        an0 = a0 * (q0 - u[o]) - a2 * v[o] - a3 * a[o]
-        an1 = a0 * (q1 - u[o + _U1]) - a2 * v[o + _U1] - a3 * a[o + _U1]
-        an2 = a0 * (q2 - u[o + _U2]) - a2 * v[o + _U2] - a3 * a[o + _U2]
-        an3 = a0 * (q3 - u[o + _U3]) - a2 * v[o + _U3] - a3 * a[o + _U3]
-        vn0 = v[o] + a6 * a[o] + a7 * an0
-        vn1 = v[o + _U1] + a6 * a[o + _U1] + a7 * an1
-        vn2 = v[o + _U2] + a6 * a[o + _U2] + a7 * an2
-        vn3 = v[o + _U3] + a6 * a[o + _U3] + a7 * an3
+        an0 = fma(-a3, a[o], fma(-a2, v[o], a0 * (q0 - u[o])))
+        an1 = fma(-a3, a[o + _U1], fma(-a2, v[o + _U1], a0 * (q1 - u[o + _U1])))
+        an2 = fma(-a3, a[o + _U2], fma(-a2, v[o + _U2], a0 * (q2 - u[o + _U2])))
+        an3 = fma(-a3, a[o + _U3], fma(-a2, v[o + _U3], a0 * (q3 - u[o + _U3])))
+        vn0 = fma(a7, an0, fma(a6, a[o], v[o]))
+        vn1 = fma(a7, an1, fma(a6, a[o + _U1], v[o + _U1]))
+        vn2 = fma(a7, an2, fma(a6, a[o + _U2], v[o + _U2]))
+        vn3 = fma(a7, an3, fma(a6, a[o + _U3], v[o + _U3]))
         u[o] = q0
         u[o + _U1] = q1
         u[o + _U2] = q2
@@ -458,14 +460,14 @@ def sweep_backward_update(FD, narrow, y, u, v, a, w1, w2, coef, lo, hi):  # prag
         a[o + _U1] = an1
         a[o + _U2] = an2
         a[o + _U3] = an3
-        w1[o] = a0 * q0 + a2 * vn0 + a3 * an0
-        w1[o + _U1] = a0 * q1 + a2 * vn1 + a3 * an1
-        w1[o + _U2] = a0 * q2 + a2 * vn2 + a3 * an2
-        w1[o + _U3] = a0 * q3 + a2 * vn3 + a3 * an3
-        w2[o] = a1 * q0 + a4 * vn0 + a5 * an0
-        w2[o + _U1] = a1 * q1 + a4 * vn1 + a5 * an1
-        w2[o + _U2] = a1 * q2 + a4 * vn2 + a5 * an2
-        w2[o + _U3] = a1 * q3 + a4 * vn3 + a5 * an3
+        w1[o] = fma(a3, an0, fma(a2, vn0, a0 * q0))
+        w1[o + _U1] = fma(a3, an1, fma(a2, vn1, a0 * q1))
+        w1[o + _U2] = fma(a3, an2, fma(a2, vn2, a0 * q2))
+        w1[o + _U3] = fma(a3, an3, fma(a2, vn3, a0 * q3))
+        w2[o] = fma(a5, an0, fma(a4, vn0, a1 * q0))
+        w2[o + _U1] = fma(a5, an1, fma(a4, vn1, a1 * q1))
+        w2[o + _U2] = fma(a5, an2, fma(a4, vn2, a1 * q2))
+        w2[o + _U3] = fma(a5, an3, fma(a4, vn3, a1 * q3))
 
 
 def narrow_flags(FD: np.ndarray) -> np.ndarray:

@@ -177,6 +177,11 @@ class Assembled:
     reach: np.ndarray  # (2,) int64: backward and forward reach of the sweeps [blocks] (sweep_reach)
 
     @property
+    def AvT(self) -> np.ndarray:
+        """(n_veh, nd, nd) (A_v⁻¹)ᵀ of each vehicle (C-contiguous)."""
+        return np.ascontiguousarray(np.transpose(self.Avinv, (0, 2, 1)))
+
+    @property
     def structure(self) -> Structure:
         return self.sm.structure
 
@@ -445,22 +450,8 @@ def run_passage(
     of the whole line, the exact reference of both truncations).
     """
     sm = asm.sm
-    st, tr = sm.structure, sm.train
-    eq = static_equilibrium(sm, x0w, r[0])
-    u = np.zeros(eq["u"].shape[0] + 2 * BS)  # ghost-padded: block b at 4(b+1)
-    u[BS:-BS] = eq["u"]
-    v = np.zeros_like(u)
-    a = np.zeros_like(u)
-    # The train is integrated relative to its static equilibrium uv_s (δ = uv − uv_s, gravity replaced by
-    # g − K uv_s): this keeps the ~0.5 m static suspension sag out of the Newmark differences (rounding).
-    uv_s = np.ascontiguousarray(eq["uv"])
-    gv_rel = sm.gv - np.einsum("kij,kj->ki", sm.Kv, uv_s)
-    uws = uv_s[sm.c_veh, sm.c_dof] if len(sm.c_veh) else np.zeros(0)
-    uv = np.zeros_like(uv_s)
-    vv = np.zeros_like(uv)
-    av = np.zeros_like(uv)
-    Fall = eq["F"].copy()
-    active = eq["active"].copy() if contact_loss else np.ones(len(tr.wheel_dof), dtype=bool)
+    st = sm.structure
+    init = initial_state(asm, x0w, r[0], contact_loss)
     n_rec = n_steps // record_every + 1
     nsp = len(st.mid_bridge_dof)
     nveh = asm.model.train.n_vehicles
@@ -474,9 +465,88 @@ def run_passage(
         contact_force=np.zeros((n_rec, nw)),
         separation=np.zeros((n_rec, nw)),
     )
-    limit_F = LIMIT_F_FACTOR * max(1.0, float(np.max(np.abs(tr.static_wheel_loads))))
+    factor, track = factor_track(asm, window)
+    tr = sm.train
+    train = Train(
+        VmT=asm.VmT,
+        VcT=asm.VcT,
+        AvT=asm.AvT,
+        qv=init.qv,
+        c_veh=sm.c_veh,
+        c_dof=sm.c_dof,
+        Hc=asm.Hc,
+        body_local=sm.body_local,
+        cidx=tr.contact_index,
+        pres=tr.prescribed_force,
+        uws=init.uws,
+        kH=float(asm.model.contact.hertz_stiffness),
+    )
+    passage = Passage(
+        x0w=np.asarray(x0w, dtype=float),
+        speed=float(speed),
+        dt=float(asm.dt),
+        n_steps=int(n_steps),
+        rr=np.ascontiguousarray(r, dtype=float),
+        contact_loss=bool(contact_loss),
+        rec_every=int(record_every),
+        win_margin=float(asm.model.solver.window_margin) if window else -1.0,
+        limit_u=LIMIT_U,
+        limit_F=divergence_force_limit(asm),
+    )
+    u = init.u
+    uv = np.zeros_like(init.qv)
+    state = State(
+        u=u, v=np.zeros_like(u), a=np.zeros_like(u), uv=uv, vv=np.zeros_like(uv), av=np.zeros_like(uv),
+        Fall=init.Fall, active=init.active,
+    )
+    with _slp_vectorize():
+        status, step = passage_kernel(factor, track, train, passage, state, o)
+    err = divergence_error(status, step, asm.dt)
+    if err is not None:
+        raise err
+    steps = np.arange(n_rec) * record_every
+    return KernelOutput(time=steps * asm.dt, record_steps=steps, **o._asdict())
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class InitialState:
+    """The start of a passage from the static equilibrium of the train on the rail at t = 0.
+
+    u : (4·n_b + 8,) structure displacements [m, rad] (ghost-padded block layout); qv : (n_veh, nd)
+    ``A_v⁻¹ (g − K_v uv_s)`` [m], the train's load relative to its static state uv_s (the train is
+    integrated relative to uv_s: this keeps the ~0.5 m static suspension sag out of the Newmark
+    differences); uws : (n_c,) static displacement of each contact wheelset [m]; Fall : (n_w,) static
+    wheel-rail forces [N]; active : (n_c,) bool contact set (all True without contact loss).
+    """
+
+    u: np.ndarray
+    qv: np.ndarray
+    uws: np.ndarray
+    Fall: np.ndarray
+    active: np.ndarray
+
+
+def initial_state(asm: Assembled, x0w: np.ndarray, r0: np.ndarray, contact_loss: bool) -> InitialState:
+    """:class:`InitialState` of a passage: wheelsets at ``x0w`` [m] on the irregularity ``r0`` [m] under them."""
+    sm = asm.sm
+    eq = static_equilibrium(sm, x0w, r0)
+    u = np.zeros(eq["u"].shape[0] + 2 * BS)  # ghost-padded: block b at 4(b+1)
+    u[BS:-BS] = eq["u"]
+    uv_s = np.ascontiguousarray(eq["uv"])
+    gv_rel = sm.gv - np.einsum("kij,kj->ki", sm.Kv, uv_s)
+    uws = uv_s[sm.c_veh, sm.c_dof] if len(sm.c_veh) else np.zeros(0)
+    active = eq["active"].copy() if contact_loss else np.ones(len(sm.train.wheel_dof), dtype=bool)
+    return InitialState(
+        u=u, qv=np.einsum("kij,kj->ki", asm.Avinv, gv_rel), uws=uws, Fall=eq["F"].copy(), active=active
+    )
+
+
+def factor_track(asm: Assembled, window: bool) -> tuple[Factor, Track]:
+    """The kernel's :class:`~tbi_env.physics.kernel.Factor` and :class:`~tbi_env.physics.kernel.Track` of
+    ``asm`` (``window=False``: no reach truncation of the contact-only sweeps)."""
+    sm = asm.sm
+    st = sm.structure
     pos = sm.layout.pos
-    margin = float(asm.model.solver.window_margin) if window else -1.0
     factor = Factor(
         FD=asm.FD,
         FW=asm.FW,
@@ -496,44 +566,20 @@ def run_passage(
         mid_r=pos[st.mid_rail_dof] + BS,
         bridge_end=float(asm.model.bridge.length),
     )
-    train = Train(
-        VmT=asm.VmT,
-        VcT=asm.VcT,
-        AvT=np.ascontiguousarray(np.transpose(asm.Avinv, (0, 2, 1))),
-        qv=np.einsum("kij,kj->ki", asm.Avinv, gv_rel),
-        c_veh=sm.c_veh,
-        c_dof=sm.c_dof,
-        Hc=asm.Hc,
-        body_local=sm.body_local,
-        cidx=tr.contact_index,
-        pres=tr.prescribed_force,
-        uws=uws,
-        kH=float(asm.model.contact.hertz_stiffness),
-    )
-    passage = Passage(
-        x0w=np.asarray(x0w, dtype=float),
-        speed=float(speed),
-        dt=float(asm.dt),
-        n_steps=int(n_steps),
-        rr=np.ascontiguousarray(r, dtype=float),
-        contact_loss=bool(contact_loss),
-        rec_every=int(record_every),
-        win_margin=margin,
-        limit_u=LIMIT_U,
-        limit_F=limit_F,
-    )
-    state = State(u=u, v=v, a=a, uv=uv, vv=vv, av=av, Fall=Fall, active=active)
-    with _slp_vectorize():
-        status, step = passage_kernel(factor, track, train, passage, state, o)
+    return factor, track
+
+
+def divergence_force_limit(asm: Assembled) -> float:
+    """A contact force beyond which a run has diverged [N]: LIMIT_F_FACTOR × the largest static wheel load."""
+    return LIMIT_F_FACTOR * max(1.0, float(np.max(np.abs(asm.train.static_wheel_loads))))
+
+
+def divergence_error(status: int, step: int, dt: float) -> DivergenceError | None:
+    """The :class:`DivergenceError` of a kernel status (1: diverged, 2: contact problem failed; else None)."""
     if status == 1:
-        raise DivergenceError(
-            "TRBI time integration diverged: non-finite or absurd state",
-            step=int(step),
-            time=float(step * asm.dt),
+        return DivergenceError(
+            "TRBI time integration diverged: non-finite or absurd state", step=int(step), time=float(step * dt)
         )
     if status == 2:
-        raise DivergenceError(
-            "TRBI contact problem could not be solved", step=int(step), time=float(step * asm.dt)
-        )
-    steps = np.arange(n_rec) * record_every
-    return KernelOutput(time=steps * asm.dt, record_steps=steps, **o._asdict())
+        return DivergenceError("TRBI contact problem could not be solved", step=int(step), time=float(step * dt))
+    return None
