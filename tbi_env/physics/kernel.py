@@ -8,14 +8,18 @@ geometry and rail compliance), :class:`Train` (vehicle matrices and contact whee
 :class:`Passage` (speed, steps, irregularity, options), :class:`State` (updated in place) and
 :class:`Outputs` (the recorded histories, written in place).
 
-Reproducibility: :func:`passage_kernel` is compiled with ``fastmath={"contract"}`` (fused
-multiply-adds, no reassociation) and with LLVM's SLP vectoriser on (:func:`_slp_vectorize`, around
-every call); all its callees (:func:`~tbi_env.physics._generated_rhs.rhs_forward`, the sweeps of
-:mod:`tbi_env.physics.linalg`, :func:`solve_contact`) are inlined at numba level
-(``inline="always"``): as separate functions, a freshly compiled kernel and the same kernel loaded
-from numba's on-disk cache differed in the last bits with SLP on (the JIT process calls the
-callees' own copies, the cached object its re-optimised inlined copies), which would break
-bit-for-bit reproducibility across processes (e.g. SubprocVecEnv workers vs the parent).
+Reproducibility: no kernel is compiled with a fast-math flag, so LLVM evaluates every expression
+exactly as written (IEEE 754); every fused multiply-add is explicit (:func:`~tbi_env.physics.fma.fma`).
+Until the batched backend, the kernel used ``fastmath={"contract"}``, which leaves the choice of which
+products to fuse to the compiler, and the SLP vectoriser reorders the operands of ``a*b + c*d``: two
+kernels with the same source could round differently (and a freshly compiled kernel differed from a
+cached one while its callees were separate functions). Now the rounding is fixed by the source: the
+per-passage parts of a step are the helper functions below, shared by :func:`passage_kernel` and the
+lanes of :func:`tbi_env.physics.batched.lanes_kernel`, and the structure part of a lane evaluates the
+same expressions (:mod:`tbi_env.physics._generated_lanes`). The SLP vectoriser stays on for speed
+(:func:`_slp_vectorize`); it does not change any result. The explicit form changed the kernel's
+results once, by rounding (against the contracting kernel: contact force ≤ 6e-12, car body
+acceleration ≤ 6e-10, bridge acceleration ≤ 1.7e-9 of their largest values; same contact-loss flags).
 
 Implementation notes (speed, H6): the effective load is generated straight-line block code
 compiled with LLVM's SLP vectoriser (4 SIMD lanes = the 4 rows of a block; numba leaves SLP off by
@@ -63,9 +67,13 @@ import numba
 import numpy as np
 from numba import njit
 
-from tbi_env.physics._generated_rhs import rhs_forward
-from tbi_env.physics.fma import fma
-from tbi_env.physics.linalg import _U1, _U2, _U3, sweep_backward, sweep_backward_update, sweep_forward
+from tbi_env.physics._cache import invalidate_stale_kernel_caches
+
+invalidate_stale_kernel_caches()  # before any kernel is loaded from numba's cache
+
+from tbi_env.physics._generated_rhs import rhs_forward  # noqa: E402
+from tbi_env.physics.fma import fma  # noqa: E402
+from tbi_env.physics.linalg import _U1, _U2, _U3, sweep_backward, sweep_backward_update, sweep_forward  # noqa: E402
 
 G_PAD = 8  # zero columns on each side of the band storage of the rail compliance (read without bounds tests)
 

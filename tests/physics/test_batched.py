@@ -187,3 +187,53 @@ def test_run_batch__window_false_is_the_full_sweep_reference():
         batched.run_batch(asm, [{"speed": 1.0}])
     with pytest.raises(ValueError, match="record_every"):
         batched.run_batch(asm, lanes, record_every=0)
+
+
+def test_simulate_batch__several_lane_groups_over_threads_bit_for_bit():
+    """More passages than LANES, spread over threads, in any order: a full lane group and (fewer than
+    MIN_LANES left) single passages; then a full and a partial lane group."""
+    for extra in (batched.MIN_LANES - 1, batched.MIN_LANES + 1):
+        _check_groups(batched.LANES + extra)
+
+
+def _check_groups(n: int):
+    ps = [{"speed_kmh": 200.0 + 15.0 * k, "band": (1.0, 30.0), "seed": 10 + k} for k in range(n)]
+    ps[3] = {"speed_kmh": 300.0, "irregularity": _rough(0.002, 300.0)}  # wheels jump in the first group
+    ps[n - 2] = {"speed_kmh": 250.0, "irregularity": _rough(1.0)}  # diverges in the second group
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UnderResolvedWarning)
+        runs = tbi_env.simulate_batch(ps, n_threads=2, **KW)
+        runs1 = tbi_env.simulate_batch(ps[::-1], n_threads=1, **KW)[::-1]
+        for k, p in enumerate(ps):
+            try:
+                ref = tbi_env.simulate(**p, **KW)
+            except DivergenceError as exc:
+                assert isinstance(runs[k], DivergenceError) and runs[k].step == exc.step
+                assert isinstance(runs1[k], DivergenceError) and runs1[k].step == exc.step
+                continue
+            _assert_same(runs[k], ref)
+            _assert_same(runs1[k], ref)
+    assert runs[3].summary()["contact_lost"]
+
+
+def test_generated_lanes__module_is_exactly_the_generator_output():
+    root = Path(__file__).resolve().parents[2]
+    out = subprocess.run(
+        [sys.executable, str(root / "scripts" / "generate_lanes.py"), "--check"], capture_output=True, text=True
+    )
+    assert out.returncode == 0, out.stderr
+
+
+def test_lane_entries__rows_in_column_order_without_double_zeros():
+    m = load_model("small")
+    sm = solver.static_model(m)
+    NZ, nzr = batched.lane_entries(sm.TM, sm.TC)
+    for t in range(sm.TM.shape[0]):
+        for i in range(4):
+            part = NZ[nzr[t, i, 0] : nzr[t, i, 1]]
+            cols = part[:, 0].astype(int)
+            assert np.all(np.diff(cols) > 0)
+            np.testing.assert_array_equal(part[:, 1], sm.TM[t, cols, i])
+            np.testing.assert_array_equal(part[:, 2], sm.TC[t, cols, i])
+            rest = np.setdiff1d(np.arange(sm.TM.shape[1]), cols)
+            assert not np.any(sm.TM[t, rest, i]) and not np.any(sm.TC[t, rest, i])
