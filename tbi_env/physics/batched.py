@@ -349,28 +349,34 @@ def run_batch(
             raise ValueError(f"lanes[{k}].x0w differs from lanes[0].x0w: the passages of a batch share the model")
     if not lanes:
         return []
-    groups = _groups(lanes)
+    # Lanes of one group run until its longest passage ends: group passages of similar length (the
+    # results do not depend on the grouping) and put them back in input order at the end.
+    order = sorted(range(len(lanes)), key=lambda k: (lanes[k].n_steps, k))
+    groups = _groups([lanes[k] for k in order])
 
     def one(g: list[LaneInput]) -> list[KernelOutput | DivergenceError]:
         if len(g) < MIN_LANES:  # a nearly empty group: the single-passage kernel is faster (same bits)
             return [_run_single(asm, ln, int(record_every), window) for ln in g]
         return _run_group(asm, g, int(record_every), window)
 
-    out: list[KernelOutput | DivergenceError] = []
+    done: list[KernelOutput | DivergenceError] = []
     # _slp_vectorize sets process-global compiler state: held by this thread for the whole batch. The
     # first call in a process compiles the kernel (or loads it from numba's cache) here, alone.
     with _slp_vectorize():
-        if not lanes_kernel.signatures:
-            out.extend(one(groups[0]))
+        if not lanes_kernel.signatures and len(groups[0]) >= MIN_LANES:
+            done.extend(one(groups[0]))
             groups = groups[1:]
         nt = min(nt, len(groups))
         if nt <= 1:
             for g in groups:
-                out.extend(one(g))
-            return out
-        with ThreadPoolExecutor(max_workers=nt, thread_name_prefix="tbi-batch") as ex:
-            for res in ex.map(one, groups):
-                out.extend(res)
+                done.extend(one(g))
+        else:
+            with ThreadPoolExecutor(max_workers=nt, thread_name_prefix="tbi-batch") as ex:
+                for res in ex.map(one, groups):
+                    done.extend(res)
+    out: list[KernelOutput | DivergenceError] = [None] * len(lanes)  # type: ignore[list-item]
+    for k, r in zip(order, done, strict=True):
+        out[k] = r
     return out
 
 
