@@ -47,8 +47,8 @@ class TrackMaintenanceVectorEnv(VectorEnv):
     ## Action Space
 
     `single_action_space` = the scalar env's `MultiDiscrete([3] * n_bands)` (0 leave, 1 grind, 2 tamp per
-    band); `action_space` = `batch_space(single_action_space, N)`, i.e. `MultiDiscrete` of shape
-    `(N, n_bands)`. Invalid actions raise `ValueError` before any sub-env changed (the step is atomic).
+    band); `action_space` = `batch_space(single_action_space, N)`, an integer `Box(0, 2, (N, n_bands))`
+    (as for `SyncVectorEnv`). Invalid actions raise `ValueError` before any sub-env changed (the step is atomic).
 
     ## Observation Space
 
