@@ -219,7 +219,9 @@ def _check_groups(n: int):
 def test_generated_lanes__module_is_exactly_the_generator_output():
     root = Path(__file__).resolve().parents[2]
     out = subprocess.run(
-        [sys.executable, str(root / "scripts" / "generate_lanes.py"), "--check"], capture_output=True, text=True
+        [sys.executable, str(root / "scripts" / "generate_lanes.py"), "--check"],
+        capture_output=True,
+        text=True,
     )
     assert out.returncode == 0, out.stderr
 

@@ -14,7 +14,12 @@ def test_stale_kernel_caches__deleted_when_a_source_changes(tmp_path, monkeypatc
     keep.write_text("x")
 
     def fill():
-        for name in ("batched.lanes_kernel-97.py311.nbi", "batched.lanes_kernel-97.py311.1.nbc", "linalg.f-3.py311.nbi"):
+        names = (
+            "batched.lanes_kernel-97.py311.nbi",
+            "batched.lanes_kernel-97.py311.1.nbc",
+            "linalg.f-3.py311.nbi",
+        )
+        for name in names:
             (cache / name).write_text("x")
 
     fill()
