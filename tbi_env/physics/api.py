@@ -332,12 +332,9 @@ def simulate(
     of (model, dt), then :func:`finish_passage`.
     """
     from tbi_env.physics import solver as _solver
-    from tbi_env.physics.backends import backend_names, get_backend
+    from tbi_env.physics.backends import backend_for_method
 
-    if not (isinstance(method, str) and method in backend_names()):
-        valid = ", ".join(repr(n) for n in backend_names())
-        raise ValueError(f"method = {method!r} is invalid; valid: {valid}")
-    backend = get_backend(method)
+    backend = backend_for_method(method)
     inputs = prepare_passage(
         speed_kmh,
         band,

@@ -174,6 +174,15 @@ register_backend("fast", FastBackend())
 register_backend("reference", ReferenceBackend())
 
 
+def backend_for_method(method: object) -> PassageBackend:
+    """The backend of a ``method`` argument (:func:`tbi_env.simulate`, :func:`tbi_env.simulate_batch`); a
+    ValueError naming the argument and the registered names if there is none."""
+    if not (isinstance(method, str) and method in _REGISTRY):
+        valid = ", ".join(repr(n) for n in _REGISTRY)
+        raise ValueError(f"method = {method!r} is invalid; valid: {valid}")
+    return _REGISTRY[method]
+
+
 def _register_batched() -> None:
     from tbi_env.physics.batched import BatchedBackend
 

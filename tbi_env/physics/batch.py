@@ -15,19 +15,6 @@ from typing import Any
 from tbi_env.physics.errors import DivergenceError
 from tbi_env.physics.results import PassageResult
 
-_PASSAGE_KEYS = (
-    "speed_kmh",
-    "band",
-    "seed",
-    "irregularity",
-    "model",
-    "dt",
-    "contact_loss",
-    "spectrum",
-    "rng",
-    "record_every",
-)
-
 
 def simulate_batch(
     passages: Sequence[Mapping[str, Any]],
@@ -75,37 +62,35 @@ def simulate_batch(
     """
     from tbi_env.physics import solver
     from tbi_env.physics.api import finish_passage, prepare_passage
-    from tbi_env.physics.backends import backend_names, get_backend
+    from tbi_env.physics.backends import backend_for_method
     from tbi_env.physics.batched import LaneInput, check_threads
 
     if errors not in ("return", "raise"):
         raise ValueError(f"errors = {errors!r} is invalid; valid: 'return', 'raise'")
-    if not (isinstance(method, str) and method in backend_names()):
-        valid = ", ".join(repr(n) for n in backend_names())
-        raise ValueError(f"method = {method!r} is invalid; valid: {valid}")
+    backend = backend_for_method(method)
     n_threads = check_threads(n_threads)
+    keys = _passage_keys()
     if isinstance(passages, Mapping | str | bytes) or not isinstance(passages, Sequence):
         raise TypeError(
             f"passages must be a sequence of dicts of simulate() arguments, got {type(passages).__name__}"
         )
-    bad = sorted(set(common) - set(_PASSAGE_KEYS))
+    bad = sorted(set(common) - set(keys))
     if bad:
-        raise TypeError(f"simulate_batch got unknown keyword argument(s) {bad}; valid: {list(_PASSAGE_KEYS)}")
+        raise TypeError(f"simulate_batch got unknown keyword argument(s) {bad}; valid: {list(keys)}")
     inputs = []
     for i, p in enumerate(passages):
         if not isinstance(p, Mapping):
             raise TypeError(f"passages[{i}] must be a dict of simulate() arguments, got {type(p).__name__}")
-        bad = sorted(set(p) - set(_PASSAGE_KEYS))
+        bad = sorted(set(p) - set(keys))
         if bad:
             raise TypeError(
-                f"passages[{i}] has unknown simulate() argument(s) {bad}; valid: {list(_PASSAGE_KEYS)}"
+                f"passages[{i}] has unknown simulate() argument(s) {bad}; valid: {list(keys)}"
             )
         try:
             inputs.append(prepare_passage(**{**common, **p}, stacklevel=3))
         except (ValueError, TypeError) as exc:
             raise type(exc)(f"passages[{i}]: {exc}") from exc
 
-    backend = get_backend(method)
     groups: dict[tuple, list[int]] = {}
     for i, inp in enumerate(inputs):
         groups.setdefault((inp.model, inp.dt, inp.record_every), []).append(i)
@@ -138,3 +123,12 @@ def simulate_batch(
             if isinstance(r, DivergenceError):
                 raise r
     return out  # type: ignore[return-value]
+
+
+def _passage_keys() -> tuple[str, ...]:
+    """The keyword arguments of one passage: those of :func:`~tbi_env.physics.api.prepare_passage`."""
+    import inspect
+
+    from tbi_env.physics.api import prepare_passage
+
+    return tuple(k for k in inspect.signature(prepare_passage).parameters if k != "stacklevel")
