@@ -25,7 +25,6 @@ import numpy as np
 from numba import njit
 
 from tbi_env.physics.fma import fma
-
 from tbi_env.physics.structure import Structure
 
 BS = 4  # block size
@@ -349,6 +348,40 @@ def sweep_forward(FW, narrow, src, y, lo, hi, cont):  # pragma: no cover - numba
 
 
 @njit(cache=True, inline="always")
+def _backward_block(FD, narrow, y, b, o, p0, p1, p2, p3):  # pragma: no cover - numba
+    """One block of the backward sweep: ``x_b = Dinv_bᵀ y_b − F_b x_{b+1}`` with ``x_{b+1}`` = (p0..p3);
+    ``o`` the ghost-padded offset of block b. Blocks with ``narrow[b] & 2`` have F_b[:, 2:4] = 0 exactly
+    (those terms are skipped)."""
+    y0 = y[o]
+    y1 = y[o + _U1]
+    y2 = y[o + _U2]
+    y3 = y[o + _U3]
+    c0 = fma(FD[b, 0, 3, 0], y3, fma(FD[b, 0, 2, 0], y2, fma(FD[b, 0, 1, 0], y1, FD[b, 0, 0, 0] * y0)))
+    c1 = fma(FD[b, 0, 3, 1], y3, fma(FD[b, 0, 2, 1], y2, FD[b, 0, 1, 1] * y1))
+    c2 = fma(FD[b, 0, 3, 2], y3, FD[b, 0, 2, 2] * y2)
+    c3 = FD[b, 0, 3, 3] * y3
+    if narrow[b] & 2:
+        q0 = fma(-FD[b, 2, 0, 1], p1, fma(-FD[b, 2, 0, 0], p0, c0))
+        q1 = fma(-FD[b, 2, 1, 1], p1, fma(-FD[b, 2, 1, 0], p0, c1))
+        q2 = fma(-FD[b, 2, 2, 1], p1, fma(-FD[b, 2, 2, 0], p0, c2))
+        q3 = fma(-FD[b, 2, 3, 1], p1, fma(-FD[b, 2, 3, 0], p0, c3))
+    else:
+        q0 = fma(-FD[b, 2, 0, 1], p1, fma(-FD[b, 2, 0, 0], p0, c0)) - fma(
+            FD[b, 2, 0, 2], p2, FD[b, 2, 0, 3] * p3
+        )
+        q1 = fma(-FD[b, 2, 1, 1], p1, fma(-FD[b, 2, 1, 0], p0, c1)) - fma(
+            FD[b, 2, 1, 2], p2, FD[b, 2, 1, 3] * p3
+        )
+        q2 = fma(-FD[b, 2, 2, 1], p1, fma(-FD[b, 2, 2, 0], p0, c2)) - fma(
+            FD[b, 2, 2, 2], p2, FD[b, 2, 2, 3] * p3
+        )
+        q3 = fma(-FD[b, 2, 3, 1], p1, fma(-FD[b, 2, 3, 0], p0, c3)) - fma(
+            FD[b, 2, 3, 2], p2, FD[b, 2, 3, 3] * p3
+        )
+    return q0, q1, q2, q3
+
+
+@njit(cache=True, inline="always")
 def sweep_backward(FD, narrow, y, x, lo, hi):  # pragma: no cover - numba
     """Backward sweep ``x_b = Dinv_bᵀ y_b − F_b x_{b+1}`` from block hi down to lo (x_{hi+1} = 0).
 
@@ -362,32 +395,7 @@ def sweep_backward(FD, narrow, y, x, lo, hi):  # pragma: no cover - numba
     for k in range(hi - lo + 1):
         b = np.uint64(hi - k)  # unsigned: no negative-index handling
         o = b * _U4 + _U4
-        y0 = y[o]
-        y1 = y[o + _U1]
-        y2 = y[o + _U2]
-        y3 = y[o + _U3]
-        c0 = fma(FD[b, 0, 3, 0], y3, fma(FD[b, 0, 2, 0], y2, fma(FD[b, 0, 1, 0], y1, FD[b, 0, 0, 0] * y0)))
-        c1 = fma(FD[b, 0, 3, 1], y3, fma(FD[b, 0, 2, 1], y2, FD[b, 0, 1, 1] * y1))
-        c2 = fma(FD[b, 0, 3, 2], y3, FD[b, 0, 2, 2] * y2)
-        c3 = FD[b, 0, 3, 3] * y3
-        if narrow[b] & 2:
-            q0 = fma(-FD[b, 2, 0, 1], p1, fma(-FD[b, 2, 0, 0], p0, c0))
-            q1 = fma(-FD[b, 2, 1, 1], p1, fma(-FD[b, 2, 1, 0], p0, c1))
-            q2 = fma(-FD[b, 2, 2, 1], p1, fma(-FD[b, 2, 2, 0], p0, c2))
-            q3 = fma(-FD[b, 2, 3, 1], p1, fma(-FD[b, 2, 3, 0], p0, c3))
-        else:
-            q0 = fma(-FD[b, 2, 0, 1], p1, fma(-FD[b, 2, 0, 0], p0, c0)) - fma(
-                FD[b, 2, 0, 2], p2, FD[b, 2, 0, 3] * p3
-            )
-            q1 = fma(-FD[b, 2, 1, 1], p1, fma(-FD[b, 2, 1, 0], p0, c1)) - fma(
-                FD[b, 2, 1, 2], p2, FD[b, 2, 1, 3] * p3
-            )
-            q2 = fma(-FD[b, 2, 2, 1], p1, fma(-FD[b, 2, 2, 0], p0, c2)) - fma(
-                FD[b, 2, 2, 2], p2, FD[b, 2, 2, 3] * p3
-            )
-            q3 = fma(-FD[b, 2, 3, 1], p1, fma(-FD[b, 2, 3, 0], p0, c3)) - fma(
-                FD[b, 2, 3, 2], p2, FD[b, 2, 3, 3] * p3
-            )
+        q0, q1, q2, q3 = _backward_block(FD, narrow, y, b, o, p0, p1, p2, p3)
         x[o] = q0
         x[o + _U1] = q1
         x[o + _U2] = q2
@@ -410,32 +418,7 @@ def sweep_backward_update(FD, narrow, y, u, v, a, w1, w2, coef, lo, hi):  # prag
     for k in range(hi - lo + 1):
         b = np.uint64(hi - k)  # unsigned: no negative-index handling
         o = b * _U4 + _U4
-        y0 = y[o]
-        y1 = y[o + _U1]
-        y2 = y[o + _U2]
-        y3 = y[o + _U3]
-        c0 = fma(FD[b, 0, 3, 0], y3, fma(FD[b, 0, 2, 0], y2, fma(FD[b, 0, 1, 0], y1, FD[b, 0, 0, 0] * y0)))
-        c1 = fma(FD[b, 0, 3, 1], y3, fma(FD[b, 0, 2, 1], y2, FD[b, 0, 1, 1] * y1))
-        c2 = fma(FD[b, 0, 3, 2], y3, FD[b, 0, 2, 2] * y2)
-        c3 = FD[b, 0, 3, 3] * y3
-        if narrow[b] & 2:
-            q0 = fma(-FD[b, 2, 0, 1], p1, fma(-FD[b, 2, 0, 0], p0, c0))
-            q1 = fma(-FD[b, 2, 1, 1], p1, fma(-FD[b, 2, 1, 0], p0, c1))
-            q2 = fma(-FD[b, 2, 2, 1], p1, fma(-FD[b, 2, 2, 0], p0, c2))
-            q3 = fma(-FD[b, 2, 3, 1], p1, fma(-FD[b, 2, 3, 0], p0, c3))
-        else:
-            q0 = fma(-FD[b, 2, 0, 1], p1, fma(-FD[b, 2, 0, 0], p0, c0)) - fma(
-                FD[b, 2, 0, 2], p2, FD[b, 2, 0, 3] * p3
-            )
-            q1 = fma(-FD[b, 2, 1, 1], p1, fma(-FD[b, 2, 1, 0], p0, c1)) - fma(
-                FD[b, 2, 1, 2], p2, FD[b, 2, 1, 3] * p3
-            )
-            q2 = fma(-FD[b, 2, 2, 1], p1, fma(-FD[b, 2, 2, 0], p0, c2)) - fma(
-                FD[b, 2, 2, 2], p2, FD[b, 2, 2, 3] * p3
-            )
-            q3 = fma(-FD[b, 2, 3, 1], p1, fma(-FD[b, 2, 3, 0], p0, c3)) - fma(
-                FD[b, 2, 3, 2], p2, FD[b, 2, 3, 3] * p3
-            )
+        q0, q1, q2, q3 = _backward_block(FD, narrow, y, b, o, p0, p1, p2, p3)
         p0 = q0
         p1 = q1
         p2 = q2
