@@ -22,6 +22,7 @@ def simulate_batch(
     n_threads: int | None = None,
     errors: str = "return",
     method: str = "batched",
+    grouping: str = "auto",
     **common: Any,
 ) -> list[PassageResult | DivergenceError]:
     """Simulate many passages; each entry of ``passages`` holds keyword arguments of
@@ -43,6 +44,10 @@ def simulate_batch(
     method : str, default "batched"
         "batched" (:mod:`tbi_env.physics.batched`), or any other registered backend
         (:func:`tbi_env.physics.backends.backend_names`), which then runs the passages one by one.
+    grouping : {"auto", "lanes", "single"}, default "auto"
+        For ``method="batched"``: which passages run together on the lane kernel and which one by one
+        on the single-passage kernel (:data:`tbi_env.physics.batched.GROUPINGS`; "auto": lane groups
+        only where every thread gets a full one). The results do not depend on it, bit for bit.
     **common : Any
         Keyword arguments of :func:`tbi_env.simulate` shared by all passages.
 
@@ -75,12 +80,13 @@ def simulate_batch(
     from tbi_env.physics import solver
     from tbi_env.physics.api import finish_passage, prepare_passage
     from tbi_env.physics.backends import backend_for_method
-    from tbi_env.physics.batched import LaneInput, check_threads
+    from tbi_env.physics.batched import LaneInput, check_grouping, check_threads
 
     if errors not in ("return", "raise"):
         raise ValueError(f"errors = {errors!r} is invalid; valid: 'return', 'raise'")
     backend = backend_for_method(method)
     n_threads = check_threads(n_threads)
+    grouping = check_grouping(grouping)
     keys = _passage_keys()
     if isinstance(passages, Mapping | str | bytes) or not isinstance(passages, Sequence):
         raise TypeError(
@@ -140,7 +146,10 @@ def simulate_batch(
                 )
                 for i in idx
             ]
-            raw = backend.run_batch(asm, lanes, record_every=rec, n_threads=n_threads)
+            if method == "batched":
+                raw = backend.run_batch(asm, lanes, record_every=rec, n_threads=n_threads, grouping=grouping)
+            else:  # a registered backend with its own run_batch (its own grouping, if any)
+                raw = backend.run_batch(asm, lanes, record_every=rec, n_threads=n_threads)
         else:
             raw = []
             for i in idx:

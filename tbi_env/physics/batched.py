@@ -67,9 +67,32 @@ from tbi_env.physics.solver import (
 )
 
 MIN_LANES = 3
-"""Fewest passages that run as one lane group: a smaller group runs its passages one by one on the
-single-passage kernel (in parallel with the other groups; the bits are the same either way) because the
-lanes' structure part costs the same for an idle lane as for a busy one (``bench/batch.py``)."""
+"""Fewest passages that run as one lane group (``grouping="lanes"``): a smaller remainder runs its
+passages one by one on the single-passage kernel (in parallel with the other groups; the bits are the
+same either way) because the lanes' structure part costs the same for an idle lane as for a busy one
+(``bench/batch.py``)."""
+
+GROUPINGS = ("auto", "lanes", "single")
+"""How :func:`run_batch` spreads passages over kernels and threads (the results are the same, bit for
+bit, whichever is chosen):
+
+- ``"lanes"``: groups of :data:`LANES` passages on the lane kernel (a remainder of fewer than
+  :data:`MIN_LANES` passages on the single-passage kernel), the groups spread over the threads;
+- ``"single"``: every passage on the single-passage kernel, the passages spread over the threads;
+- ``"auto"`` (the default): ``"lanes"`` where every thread gets at least one full group
+  (``len(lanes) >= LANES * n_threads``), ``"single"`` otherwise. Measured with ``bench/batch.py``: a lane
+  group runs its passages at 0.7-1.2x the single-passage kernel's per-core rate when full, and a group
+  of fewer passages costs nearly what a full one does, so a small batch is fastest as single passages
+  on all threads (one lane group of 4 passages on one thread left the other core idle)."""
+
+
+def check_grouping(grouping: object) -> str:
+    """``grouping`` if it is one of :data:`GROUPINGS`; a ValueError (TypeError for a non-string) otherwise."""
+    if not isinstance(grouping, str):
+        raise TypeError(f"grouping must be a string, one of {GROUPINGS}, got {type(grouping).__name__}")
+    if grouping not in GROUPINGS:
+        raise ValueError(f"grouping = {grouping!r} is invalid; valid: {', '.join(map(repr, GROUPINGS))}")
+    return grouping
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -395,6 +418,7 @@ def run_batch(
     record_every: int = 1,
     window: bool = True,
     n_threads: int | None = None,
+    grouping: str = "auto",
 ) -> list[KernelOutput | DivergenceError]:
     """Integrate the passages ``lanes`` of the assembled model ``asm``.
 
@@ -407,6 +431,8 @@ def run_batch(
         reference of the integration window and the reach).
     n_threads : threads the passages are spread over (None: :func:`default_threads`; never more
         than passages). The results do not depend on it.
+    grouping : {"auto", "lanes", "single"}
+        Which kernel runs which passages (:data:`GROUPINGS`); the results do not depend on it.
 
     Returns
     -------
@@ -431,6 +457,7 @@ def run_batch(
     True
     """
     nt = check_threads(n_threads)
+    grouping = check_grouping(grouping)
     if isinstance(record_every, bool) or not isinstance(record_every, int | np.integer) or record_every < 1:
         raise ValueError(f"record_every = {record_every!r} is invalid; expected an integer >= 1")
     lanes = list(lanes)
@@ -445,8 +472,10 @@ def run_batch(
         return []
     # Lanes of one group run until its longest passage ends: group passages of similar length (the
     # results do not depend on the grouping) and put them back in input order at the end.
-    order = sorted(range(len(lanes)), key=lambda k: (lanes[k].n_steps, k))
-    groups = _groups([lanes[k] for k in order])
+    # Single passages go longest first (the threads then finish together).
+    plan = plan_grouping(len(lanes), nt, grouping)
+    order = sorted(range(len(lanes)), key=lambda k: (lanes[k].n_steps, k), reverse=plan == "single")
+    groups = _groups([lanes[k] for k in order], plan)
 
     def one(g: list[LaneInput]) -> list[KernelOutput | DivergenceError]:
         if len(g) < MIN_LANES:  # a nearly empty group: the single-passage kernel is faster (same bits)
@@ -474,9 +503,27 @@ def run_batch(
     return out
 
 
-def _groups(lanes: list[LaneInput]) -> list[list[LaneInput]]:
-    """Groups of at most LANES passages in input order; a remainder of fewer than MIN_LANES passages is
-    split into single passages (they run on the single-passage kernel, in parallel)."""
+def plan_grouping(n_passages: int, n_threads: int, grouping: str = "auto") -> str:
+    """``"lanes"`` or ``"single"``: what ``grouping`` (:data:`GROUPINGS`) means for ``n_passages``
+    passages on ``n_threads`` threads.
+
+    Examples
+    --------
+    >>> plan_grouping(4, 2), plan_grouping(16, 2), plan_grouping(8, 1), plan_grouping(4, 2, "lanes")
+    ('single', 'lanes', 'lanes', 'lanes')
+    """
+    grouping = check_grouping(grouping)
+    if grouping != "auto":
+        return grouping
+    return "lanes" if n_passages >= LANES * max(1, int(n_threads)) else "single"
+
+
+def _groups(lanes: list[LaneInput], plan: str = "lanes") -> list[list[LaneInput]]:
+    """``plan`` "single": one group per passage; "lanes": groups of at most LANES passages in input
+    order, a remainder of fewer than MIN_LANES passages split into single passages (they run on the
+    single-passage kernel, in parallel)."""
+    if plan == "single":
+        return [[ln] for ln in lanes]
     n_full = len(lanes) // LANES
     groups = [lanes[i * LANES : (i + 1) * LANES] for i in range(n_full)]
     rest = lanes[n_full * LANES :]
@@ -687,6 +734,7 @@ class BatchedBackend:
         *,
         record_every: int,
         n_threads: int | None = None,
+        grouping: str = "auto",
     ) -> list[KernelOutput | DivergenceError]:
         """See :func:`run_batch`."""
-        return run_batch(asm, lanes, record_every=record_every, n_threads=n_threads)
+        return run_batch(asm, lanes, record_every=record_every, n_threads=n_threads, grouping=grouping)

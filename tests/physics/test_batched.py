@@ -62,10 +62,11 @@ def singles():
         return [tbi_env.simulate(**p, **KW) for p in _passages()]
 
 
-def test_simulate_batch__every_passage_bit_for_bit_its_simulate(singles):
+@pytest.mark.parametrize("grouping", ["lanes", "single", "auto"])
+def test_simulate_batch__every_passage_bit_for_bit_its_simulate(singles, grouping):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UnderResolvedWarning)
-        runs = tbi_env.simulate_batch(_passages(), n_threads=2, **KW)
+        runs = tbi_env.simulate_batch(_passages(), n_threads=2, grouping=grouping, **KW)
     assert len(runs) == len(singles)
     for r, s in zip(runs, singles, strict=True):
         _assert_same(r, s)
@@ -77,10 +78,11 @@ def test_simulate_batch__every_passage_bit_for_bit_its_simulate(singles):
 def test_simulate_batch__independent_of_thread_count_and_order(singles):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UnderResolvedWarning)
-        one = tbi_env.simulate_batch(_passages(), n_threads=1, **KW)
-        three = tbi_env.simulate_batch(_passages(), n_threads=3, **KW)
-        rev = tbi_env.simulate_batch(_passages()[::-1], n_threads=2, **KW)[::-1]
-    assert _digest(one) == _digest(three) == _digest(rev) == _digest(singles)
+        one = tbi_env.simulate_batch(_passages(), n_threads=1, grouping="lanes", **KW)
+        three = tbi_env.simulate_batch(_passages(), n_threads=3, grouping="lanes", **KW)
+        rev = tbi_env.simulate_batch(_passages()[::-1], n_threads=2, grouping="lanes", **KW)[::-1]
+        spread = tbi_env.simulate_batch(_passages()[::-1], n_threads=3, grouping="single", **KW)[::-1]
+    assert _digest(one) == _digest(three) == _digest(rev) == _digest(spread) == _digest(singles)
 
 
 def test_simulate_batch__same_bits_in_a_fresh_process(singles):
@@ -88,26 +90,28 @@ def test_simulate_batch__same_bits_in_a_fresh_process(singles):
     code = (
         f"import json, sys, warnings; sys.path.insert(0, {here!r}); import test_batched as t, tbi_env;"
         "warnings.simplefilter('ignore');"
-        "print(json.dumps(t._digest(tbi_env.simulate_batch(t._passages(), n_threads=2, **t.KW))))"
+        "print(json.dumps(t._digest(tbi_env.simulate_batch(t._passages(), n_threads=2, grouping='lanes',"
+        " **t.KW))))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert json.loads(out.stdout.strip().splitlines()[-1]) == _digest(singles)
 
 
-def test_simulate_batch__a_diverging_passage_is_reported_in_its_place(singles):
+@pytest.mark.parametrize("grouping", ["lanes", "single"])
+def test_simulate_batch__a_diverging_passage_is_reported_in_its_place(singles, grouping):
     ps = _passages()
     ps.insert(2, {"speed_kmh": 250.0, "irregularity": _rough(1.0)})
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UnderResolvedWarning)
         with pytest.raises(DivergenceError):
             tbi_env.simulate(**ps[2], **KW)
-        runs = tbi_env.simulate_batch(ps, n_threads=2, **KW)
+        runs = tbi_env.simulate_batch(ps, n_threads=2, grouping=grouping, **KW)
         assert isinstance(runs[2], DivergenceError) and runs[2].step > 0
         others = runs[:2] + runs[3:]
         for r, s in zip(others, singles, strict=True):
             _assert_same(r, s)
         with pytest.raises(DivergenceError):
-            tbi_env.simulate_batch(ps, errors="raise", **KW)
+            tbi_env.simulate_batch(ps, errors="raise", grouping=grouping, **KW)
 
 
 def test_simulate_batch__groups_by_model_and_dt():
@@ -140,6 +144,7 @@ def test_simulate_batch__other_backends_run_one_by_one(singles):
         (([{"speed_kmh": 250.0}],), {"errors": "ignore"}, "errors"),
         (([{"speed_kmh": 250.0}],), {"method": "gpu"}, "method"),
         (([{"speed_kmh": 250.0}],), {"n_threads": 0}, "n_threads"),
+        (([{"speed_kmh": 250.0}],), {"grouping": "gpu"}, "grouping = 'gpu' is invalid"),
     ],
 )
 def test_simulate_batch__bad_input_is_a_valueerror_before_any_work(monkeypatch, args, kwargs, match):
@@ -158,6 +163,7 @@ def test_simulate_batch__bad_input_is_a_valueerror_before_any_work(monkeypatch, 
         ([250.0], {}, r"passages\[0\] must be a dict"),
         ([{"speed": 250.0}], {}, r"unknown simulate\(\) argument"),
         ([{"speed_kmh": 250.0}], {"seeds": 3}, "unknown keyword"),
+        ([{"speed_kmh": 250.0}], {"grouping": 8}, "grouping must be a string"),
     ],
 )
 def test_simulate_batch__wrong_types_are_typeerrors(passages, kwargs, match):
@@ -202,8 +208,8 @@ def _check_groups(n: int):
     ps[n - 2] = {"speed_kmh": 250.0, "irregularity": _rough(1.0)}  # diverges in the second group
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UnderResolvedWarning)
-        runs = tbi_env.simulate_batch(ps, n_threads=2, **KW)
-        runs1 = tbi_env.simulate_batch(ps[::-1], n_threads=1, **KW)[::-1]
+        runs = tbi_env.simulate_batch(ps, n_threads=2, grouping="lanes", **KW)
+        runs1 = tbi_env.simulate_batch(ps[::-1], n_threads=1, **KW)[::-1]  # auto: lanes on one thread
         for k, p in enumerate(ps):
             try:
                 ref = tbi_env.simulate(**p, **KW)
@@ -214,6 +220,37 @@ def _check_groups(n: int):
             _assert_same(runs[k], ref)
             _assert_same(runs1[k], ref)
     assert runs[3].summary()["contact_lost"]
+
+
+def test_plan_grouping__lane_groups_only_where_every_thread_gets_a_full_one():
+    L = batched.LANES
+    assert batched.plan_grouping(L - 1, 1) == "single"
+    assert batched.plan_grouping(L, 1) == "lanes"
+    assert batched.plan_grouping(2 * L - 1, 2) == "single"
+    assert batched.plan_grouping(2 * L, 2) == "lanes"
+    assert batched.plan_grouping(1, 4, "lanes") == "lanes"
+    assert batched.plan_grouping(10 * L, 1, "single") == "single"
+
+
+def test_run_batch__the_plan_decides_which_kernel_runs(monkeypatch):
+    """ "auto" with fewer than LANES passages per thread never calls the lane kernel; "lanes" does."""
+    m = load_model("small")
+    asm = solver.assembled(m, 1e-3)
+    lanes = []
+    for v in (60.0, 70.0, 80.0, 90.0):
+        x0w, n = passage_geometry(m, v, 1e-3)
+        lanes.append(
+            batched.LaneInput(speed=v, x0w=x0w, n_steps=n, r=np.zeros((n + 1, len(x0w))), contact_loss=True)
+        )
+    calls = []
+    real = batched._run_group
+    monkeypatch.setattr(batched, "_run_group", lambda asm, g, *a: calls.append(len(g)) or real(asm, g, *a))
+    auto = batched.run_batch(asm, lanes, n_threads=2)
+    assert calls == []
+    grouped = batched.run_batch(asm, lanes, n_threads=2, grouping="lanes")
+    assert calls == [4]
+    for a, g in zip(auto, grouped, strict=True):
+        np.testing.assert_array_equal(a.contact_force, g.contact_force)
 
 
 def test_generated_lanes__module_is_exactly_the_generator_output():
