@@ -206,21 +206,26 @@ class NativeVecEnv(VecEnv):
             raise RuntimeError("step_async() must be called before step_wait()")
         actions = [self.actions[i] for i in range(self.num_envs)]
         self.actions = None
-        results = self.venv.step_sub_envs(actions)
-        for i, (obs, reward, terminated, truncated, info) in enumerate(results):
-            self.buf_rews[i] = reward
-            done = bool(terminated or truncated)
-            self.buf_dones[i] = done
-            if self._recorders is not None:
-                self._recorders[i].on_step(reward, done, info)
-            info["TimeLimit.truncated"] = bool(truncated and not terminated)
-            if done:
-                info["terminal_observation"] = obs
-                obs, self.reset_infos[i] = self._reset_env(i)
-            self.buf_infos[i] = info
-            self.buf_obs[i] = obs
+        # each env's bookkeeping and reset run as soon as its step is finished, while the later envs'
+        # passages may still be solving (the native vec env's pipelined step)
+        self.venv.step_sub_envs(actions, after=self._after_step)
         obs_out, rews, dones = np.copy(self.buf_obs), np.copy(self.buf_rews), np.copy(self.buf_dones)
         return obs_out, rews, dones, deepcopy(self.buf_infos)
+
+    def _after_step(self, i: int, result: tuple) -> None:
+        """Record env ``i``'s step, reset it if it is done (SB3's auto-reset)."""
+        obs, reward, terminated, truncated, info = result
+        self.buf_rews[i] = reward
+        done = bool(terminated or truncated)
+        self.buf_dones[i] = done
+        if self._recorders is not None:
+            self._recorders[i].on_step(reward, done, info)
+        info["TimeLimit.truncated"] = bool(truncated and not terminated)
+        if done:
+            info["terminal_observation"] = obs
+            obs, self.reset_infos[i] = self._reset_env(i)
+        self.buf_infos[i] = info
+        self.buf_obs[i] = obs
 
     # ------------------------------------------------------------------------------ the rest
     def close(self) -> None:

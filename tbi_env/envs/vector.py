@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import copy
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -148,6 +148,7 @@ class TrackMaintenanceVectorEnv(VectorEnv):
         self._truncations = np.zeros((n,), dtype=np.bool_)
         self._autoreset_envs = np.zeros((n,), dtype=np.bool_)
         self._elapsed = np.zeros((n,), dtype=np.int64)
+        self._pool: Any = None  # a PassagePool, made at the first pipelined step
 
     # ------------------------------------------------------------------------------- properties
     @property
@@ -170,7 +171,10 @@ class TrackMaintenanceVectorEnv(VectorEnv):
         return obs, info
 
     def step_sub_envs(
-        self, actions: Sequence[Any], indices: Sequence[int] | None = None
+        self,
+        actions: Sequence[Any],
+        indices: Sequence[int] | None = None,
+        after: Callable[[int, tuple[Any, float, bool, bool, dict[str, Any]]], Any] | None = None,
     ) -> list[tuple[np.ndarray, float, bool, bool, dict[str, Any]]]:
         """Step sub-envs ``indices`` (default: all) with ``actions`` (one per index) in one batched solve.
 
@@ -183,15 +187,51 @@ class TrackMaintenanceVectorEnv(VectorEnv):
             raise ValueError(f"got {len(actions)} actions for {len(idx)} sub-envs")
         if not idx:
             return []
+        from tbi_env.physics.batched import check_threads, plan_grouping
+
+        nt = check_threads(self.n_threads)
+        if plan_grouping(len(idx), nt) == "single" and nt > 1:
+            return self._step_pipelined(actions, idx, after)
         pending = [self.envs[i]._prepare_step(a) for i, a in zip(idx, actions, strict=True)]
         outcomes = self._solve(pending)
         out = []
         for i, p, outcome in zip(idx, pending, outcomes, strict=True):
-            obs, reward, terminated, truncated, info = self.envs[i]._finish_step(p, outcome)
-            self._elapsed[i] += 1
-            if self.max_episode_steps is not None and self._elapsed[i] >= self.max_episode_steps:
-                truncated = True
-            out.append((obs, reward, terminated, truncated, info))
+            out.append(self._finish_sub_env(i, p, outcome))
+            if after is not None:
+                after(i, out[-1])
+        return out
+
+    def _finish_sub_env(self, i: int, pending: Any, outcome: Any) -> tuple[Any, float, bool, bool, dict]:
+        obs, reward, terminated, truncated, info = self.envs[i]._finish_step(pending, outcome)
+        self._elapsed[i] += 1
+        if self.max_episode_steps is not None and self._elapsed[i] >= self.max_episode_steps:
+            truncated = True
+        return obs, reward, terminated, truncated, info
+
+    def _step_pipelined(self, actions: Sequence[Any], idx: list[int], after) -> list[tuple]:
+        """``step_sub_envs`` with the passages on a :class:`~tbi_env.physics.batch.PassagePool`: sub-env
+        ``k + 1`` is prepared while the passage of sub-env ``k`` solves, and sub-env ``k`` is finished (and
+        ``after`` called) while the later passages still solve. Same results as the batched solve."""
+        if self._pool is None:
+            from tbi_env.physics.batch import PassagePool
+
+            self._pool = PassagePool(self.n_threads)
+        pending: list[Any] = []
+
+        def passages():
+            for i, a in zip(idx, actions, strict=True):
+                pending.append(self.envs[i]._prepare_step(a))  # raises for a bad action: nothing changed
+                yield {"irregularity": pending[-1].profile, **pending[-1].passage_kwargs}
+
+        out = []
+        with limited_threads(self.envs[0]._max_threads, user_api="blas"):
+            # every passage is submitted (every action checked) before the first result comes back
+            for k, (i, res) in enumerate(zip(idx, self._pool.imap(passages(), errors="return"), strict=True)):
+                if isinstance(res, BaseException) and not isinstance(res, SOLVER_ERRORS):
+                    raise res
+                out.append(self._finish_sub_env(i, pending[k], TrackMaintenanceEnv._passage_outcome(res)))
+                if after is not None:
+                    after(i, out[-1])
         return out
 
     def _solve(self, pending: Sequence[Any]) -> list[tuple[Any, dict[str, Any] | None, str]]:
@@ -359,6 +399,9 @@ class TrackMaintenanceVectorEnv(VectorEnv):
             env.set_wrapper_attr(name, v)
 
     def close_extras(self, **kwargs: Any) -> None:
+        if getattr(self, "_pool", None) is not None:
+            self._pool.close()
+            self._pool = None
         for env in getattr(self, "envs", []):
             env.close()
 

@@ -9,7 +9,9 @@ in input order.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+import threading
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any
 
 from tbi_env.physics.errors import DivergenceError
@@ -189,6 +191,113 @@ def _run_singles(asm, inputs: list, n_threads: int) -> list:
             return [first] + [one(inp) for inp in inputs[1:]]
         with ThreadPoolExecutor(max_workers=nt, thread_name_prefix="tbi-batch") as ex:
             return [first, *ex.map(one, inputs[1:])]
+
+
+class PassagePool:
+    """Passages solved one by one on worker threads while the caller prepares the next ones.
+
+    :meth:`imap` runs each passage exactly as :func:`tbi_env.simulate` does (the single-passage kernel,
+    which releases the GIL), on a pool of ``n_threads`` threads, and yields the results in input order.
+    The passages are taken from the input iterable lazily, on the calling thread, so that the caller's
+    own work (preparing the next passage, finishing the last one) overlaps with the solves. This is how
+    :class:`tbi_env.envs.vector.TrackMaintenanceVectorEnv` steps a few sub-envs: with fewer passages than
+    lane groups for every thread, a lane group would cost nearly as much as a full one
+    (:data:`tbi_env.physics.batched.GROUPINGS`).
+
+    Each result is bit for bit the one :func:`tbi_env.simulate` gives for the same arguments, whatever
+    ``n_threads`` (each solve has its own state; nothing is shared but read-only model arrays).
+
+    Parameters
+    ----------
+    n_threads : int, optional
+        Worker threads (None: the CPUs of this process). The threads are started at the first use and
+        kept until :meth:`close`.
+
+    Examples
+    --------
+    >>> import numpy as np, tbi_env
+    >>> from tbi_env.physics.batch import PassagePool
+    >>> kw = [{"speed_kmh": v, "model": "small", "dt": 1e-3} for v in (200.0, 300.0)]
+    >>> with PassagePool(2) as pool:
+    ...     runs = list(pool.imap(kw))
+    >>> bool(np.array_equal(runs[1].contact_force, tbi_env.simulate(**kw[1]).contact_force))
+    True
+    """
+
+    def __init__(self, n_threads: int | None = None) -> None:
+        from tbi_env.physics.batched import check_threads
+
+        self.n_threads = check_threads(n_threads)
+        self._ex: ThreadPoolExecutor | None = None
+        self._lock = threading.Lock()
+
+    def __enter__(self) -> PassagePool:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Stop the worker threads (after the solves in flight)."""
+        if self._ex is not None:
+            self._ex.shutdown(wait=True)
+            self._ex = None
+
+    @staticmethod
+    def _solve(kwargs: Mapping[str, Any], catch: type[BaseException]) -> Any:
+        from tbi_env.physics.api import simulate
+
+        try:
+            return simulate(**kwargs)
+        except catch as exc:
+            return exc
+
+    def imap(
+        self, passages: Iterable[Mapping[str, Any]], *, errors: str = "divergence"
+    ) -> Iterator[PassageResult | Exception]:
+        """Solve ``passages`` (dicts of :func:`tbi_env.simulate` arguments); yield one result per passage,
+        in input order: its PassageResult, or the :class:`DivergenceError` that stopped it. Any other
+        exception of a passage is raised when its result is reached (``errors="divergence"``) or given
+        in its place (``errors="return"``: every ``Exception``).
+
+        All passages are submitted before the first result is yielded; an exception raised while taking
+        the next passage from ``passages`` waits for the passages already submitted, then propagates.
+        """
+        if errors not in ("divergence", "return"):
+            raise ValueError(f"errors = {errors!r} is invalid; valid: 'divergence', 'return'")
+        return self._imap(passages, DivergenceError if errors == "divergence" else Exception)
+
+    def _imap(self, passages: Iterable[Mapping[str, Any]], catch: type[Exception]) -> Iterator[Any]:
+        from tbi_env.physics.kernel import _slp_vectorize
+
+        # the kernels read numba's SLP flag (process-global) when they compile: it is held on this
+        # thread until every solve of this call has ended, whatever the workers' own toggles do
+        with self._lock, _slp_vectorize():
+            if self._ex is None:
+                self._ex = ThreadPoolExecutor(max_workers=self.n_threads, thread_name_prefix="tbi-pool")
+            futures: list[Future] = []
+            try:
+                for kw in passages:
+                    if not isinstance(kw, Mapping):
+                        raise TypeError(
+                            f"passages[{len(futures)}] must be a dict of simulate() arguments, "
+                            f"got {type(kw).__name__}"
+                        )
+                    futures.append(self._ex.submit(self._solve, dict(kw), catch))
+            except BaseException:
+                for f in futures:
+                    f.cancel()
+                for f in futures:
+                    if not f.cancelled():
+                        f.exception()  # wait: no solve may outlive the SLP hold
+                raise
+            try:
+                for f in futures:
+                    yield f.result()
+            finally:  # a caller that stops early: the solves still in flight end before the hold does
+                for f in futures:
+                    if not f.cancel():
+                        f.exception()
 
 
 def _passage_keys() -> tuple[str, ...]:

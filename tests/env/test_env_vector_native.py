@@ -268,7 +268,7 @@ def test_solver_failure_in_one_lane_ends_only_that_episode(monkeypatch):
             out[1] = DivergenceError("state blew up", step=12, time=0.012)
         return out
 
-    vec = TrackMaintenanceVectorEnv(2, **{**FAST, "passages": 2})
+    vec = TrackMaintenanceVectorEnv(2, n_threads=1, **{**FAST, "passages": 2})  # the batched path
     ref = TrackMaintenanceEnv(**{**FAST, "passages": 2})
     try:
         vec.reset(seed=[1, 2])
@@ -297,7 +297,7 @@ def test_solver_failure_in_one_lane_ends_only_that_episode(monkeypatch):
 
 def test_a_raising_batch_is_solved_lane_by_lane_so_only_the_failing_lane_fails(monkeypatch):
     real = tbi_env.simulate_batch
-    vec = TrackMaintenanceVectorEnv(3, **FAST)
+    vec = TrackMaintenanceVectorEnv(3, n_threads=1, **FAST)  # the batched path
     try:
         vec.reset(seed=4)
         bad_speed = vec.envs[2].speed_kmh
@@ -313,6 +313,74 @@ def test_a_raising_batch_is_solved_lane_by_lane_so_only_the_failing_lane_fails(m
         assert infos["failure_reason"][2] == "FloatingPointError: overflow in lane 2"
     finally:
         vec.close()
+
+
+def test_pipelined_step__a_failing_passage_fails_only_its_sub_env(monkeypatch):
+    """With fewer passages than lane groups per thread, the passages run on a PassagePool (sub-env k + 1
+    prepared while k solves): a diverging passage and a raising one fail only their sub-envs, the others
+    give exactly the scalar env's step, and an invalid action raises before any sub-env changed."""
+    from tbi_env.physics.batch import PassagePool
+
+    real = PassagePool._solve
+    vec = TrackMaintenanceVectorEnv(3, n_threads=2, **FAST)
+    refs = [TrackMaintenanceEnv(**FAST) for _ in range(3)]
+    try:
+        vec.reset(seed=4)
+        for k, r in enumerate(refs):
+            r.reset(seed=4 + k)
+        speeds = [e.speed_kmh for e in vec.envs]
+        solved = []
+
+        def fails_for_1_and_2(kwargs, catch):
+            solved.append(kwargs["speed_kmh"])
+            if kwargs["speed_kmh"] == speeds[1]:
+                return DivergenceError("state blew up", step=12, time=0.012)
+            if kwargs["speed_kmh"] == speeds[2]:
+                exc = FloatingPointError("overflow in lane 2")
+                if isinstance(exc, catch):
+                    return exc
+                raise exc
+            return real(kwargs, catch)
+
+        monkeypatch.setattr(PassagePool, "_solve", staticmethod(fails_for_1_and_2))
+        with pytest.raises(ValueError):
+            vec.step(np.array([[0, 0, 0], [0, 0, 0], [0, 0, 7]]))  # sub-env 2's action is invalid
+        assert [e._passage for e in vec.envs] == [0, 0, 0]  # nothing changed
+        act = np.array([[1, 0, 2], [0, 2, 2], [0, 0, 0]])
+        solved.clear()
+        obs, rew, term, _, infos = vec.step(act)
+        assert sorted(solved) == sorted(speeds)  # one solve per sub-env, no batch
+        assert infos["solver_failed"].tolist() == [False, True, True] and term.all()
+        assert "DivergenceError" in infos["failure_reason"][1]
+        assert infos["failure_reason"][2] == "FloatingPointError: overflow in lane 2"
+        o, r, *_, inf = refs[0].step(act[0])
+        np.testing.assert_array_equal(obs[0], o)
+        assert rew[0] == r and _info_of(infos, 0)["summary"] == inf["summary"]
+    finally:
+        vec.close()
+        for r in refs:
+            r.close()
+
+
+def test_pipelined_and_batched_steps_are_the_same(monkeypatch):
+    """The pipelined step (PassagePool) and the batched step (simulate_batch, forced by a plan of
+    lanes) give the same observations, rewards and infos, bit for bit."""
+    from tbi_env.physics import batched
+
+    act = np.array([[1, 2, 0], [0, 0, 2], [2, 2, 2]])
+    outs = []
+    for plan in ("single", "lanes"):
+        monkeypatch.setattr(batched, "plan_grouping", lambda n, nt, g="auto", plan=plan: plan)
+        vec = TrackMaintenanceVectorEnv(3, n_threads=2, **{**FAST, "passages": 2})
+        try:
+            vec.reset(seed=11)
+            outs.append([vec.step(act) for _ in range(3)])
+        finally:
+            vec.close()
+    for sa, sb in zip(*outs, strict=True):
+        for x, y in zip(sa[:4], sb[:4], strict=True):
+            np.testing.assert_array_equal(x, y)
+        assert _equal(sa[4], sb[4])
 
 
 # ------------------------------------------------------------------------------ the SB3 adapter

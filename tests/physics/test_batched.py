@@ -253,6 +253,42 @@ def test_run_batch__the_plan_decides_which_kernel_runs(monkeypatch):
         np.testing.assert_array_equal(a.contact_force, g.contact_force)
 
 
+def test_passage_pool__bit_for_bit_simulate_in_input_order(singles):
+    from tbi_env.physics.batch import PassagePool
+
+    ps = _passages()
+    ps.insert(1, {"speed_kmh": 250.0, "irregularity": _rough(1.0)})  # diverges
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UnderResolvedWarning)
+        with PassagePool(2) as pool:
+            runs = list(pool.imap({**p, **KW} for p in ps))
+            again = list(pool.imap([{**p, **KW} for p in ps[::-1]]))[::-1]  # the pool is reusable
+        one = list(PassagePool(1).imap({**p, **KW} for p in ps))
+    assert isinstance(runs[1], DivergenceError) and runs[1].step > 0
+    for res in (runs, again, one):
+        assert isinstance(res[1], DivergenceError) and res[1].step == runs[1].step
+        for r, s in zip(res[:1] + res[2:], singles, strict=True):
+            _assert_same(r, s)
+
+
+def test_passage_pool__errors_and_bad_entries():
+    from tbi_env.physics.batch import PassagePool
+
+    bad = [{"speed_kmh": 250.0, **KW}, {"speed_kmh": -5.0, **KW}]
+    with PassagePool(2) as pool:
+        with pytest.raises(ValueError, match="speed_kmh"):
+            list(pool.imap(bad))
+        out = list(pool.imap(bad, errors="return"))
+        assert out[0].summary() == tbi_env.simulate(**bad[0]).summary()
+        assert isinstance(out[1], ValueError) and "speed_kmh" in str(out[1])
+        with pytest.raises(TypeError, match=r"passages\[1\] must be a dict"):
+            list(pool.imap([bad[0], 250.0]))
+        with pytest.raises(ValueError, match="errors = 'ignore'"):
+            pool.imap(bad, errors="ignore")
+        with pytest.raises(ValueError, match="n_threads"):
+            PassagePool(0)
+
+
 def test_generated_lanes__module_is_exactly_the_generator_output():
     root = Path(__file__).resolve().parents[2]
     out = subprocess.run(
