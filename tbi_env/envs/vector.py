@@ -149,6 +149,7 @@ class TrackMaintenanceVectorEnv(VectorEnv):
         self._autoreset_envs = np.zeros((n,), dtype=np.bool_)
         self._elapsed = np.zeros((n,), dtype=np.int64)
         self._pool: Any = None  # a PassagePool, made at the first pipelined step
+        self._pipeline = True  # False: every step is one simulate_batch call (bench/batch.py's "before")
 
     # ------------------------------------------------------------------------------- properties
     @property
@@ -190,7 +191,7 @@ class TrackMaintenanceVectorEnv(VectorEnv):
         from tbi_env.physics.batched import check_threads, plan_grouping
 
         nt = check_threads(self.n_threads)
-        if plan_grouping(len(idx), nt) == "single" and nt > 1:
+        if self._pipeline and plan_grouping(len(idx), nt) == "single" and nt > 1:
             return self._step_pipelined(actions, idx, after)
         pending = [self.envs[i]._prepare_step(a) for i, a in zip(idx, actions, strict=True)]
         outcomes = self._solve(pending)
