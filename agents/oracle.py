@@ -74,6 +74,7 @@ __all__ = [
     "band_responses",
     "n_choices_of",
     "oracle_search",
+    "contact_lost_off_bridge",
     "screen_actions",
 ]
 
@@ -133,6 +134,11 @@ class BandResponses:
     histories : dict
         Full linear histories needed by :func:`tbi_env.physics.results.summarize` for R(0) and every
         (b, m) (keys ``(b, m)`` and ``"base"``), to summarise chosen actions exactly.
+    off_base, off_delta : np.ndarray or None
+        (q_off,) and (n_bands, n_choices, q_off): the contact forces *off* the bridge (every wheel and time
+        step not in ``on_bridge``) [N], same superposition as ``base`` / ``delta``. The reward reads only
+        on-bridge values, but a wheel that lifts off the approach track changes the on-bridge response
+        too: superposition is exact only where these stay > 0 as well (:func:`contact_lost_off_bridge`).
     """
 
     base: np.ndarray
@@ -141,6 +147,8 @@ class BandResponses:
     static_on: np.ndarray
     n_linear_solves: int
     histories: dict = field(repr=False)
+    off_base: np.ndarray | None = field(default=None, repr=False)
+    off_delta: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def n_bands(self) -> int:
@@ -219,6 +227,9 @@ def band_responses(env, *, keep_histories: bool = False, n_threads: int | None =
     on = np.asarray(res0.on_bridge, dtype=bool)
     static_on = np.broadcast_to(np.asarray(res0.static_wheel_loads, dtype=float)[None, :], on.shape)[on]
 
+    def off(res):
+        return np.asarray(res.contact_force, dtype=float)[~on]
+
     def vec(res):
         return np.concatenate(
             [
@@ -248,6 +259,9 @@ def band_responses(env, *, keep_histories: bool = False, n_threads: int | None =
         "base_summary": res_r.summary(),
     }
     delta = np.zeros((nb, k, base.size))
+    f0_off = off(res0)
+    off_base = off(res_r)
+    off_delta = np.zeros((nb, k, off_base.size))
     n_solves = 2
     if keep_histories:
         for b in range(nb):
@@ -257,6 +271,7 @@ def band_responses(env, *, keep_histories: bool = False, n_threads: int | None =
         n_solves += 1
         check(res)
         delta[b, m] = vec(res) - v0
+        off_delta[b, m] = off(res) - f0_off
         if keep_histories:
             h = hist(res)
             hists[(b, m)] = {k: h[k] - h0[k] for k in _HIST_KEYS}
@@ -267,7 +282,39 @@ def band_responses(env, *, keep_histories: bool = False, n_threads: int | None =
         static_on=static_on,
         n_linear_solves=n_solves,
         histories=hists,
+        off_base=off_base,
+        off_delta=off_delta,
     )
+
+
+def contact_lost_off_bridge(br: BandResponses, actions: np.ndarray | None = None) -> np.ndarray:
+    """(n_a,) bool: the superposed linear response of each action has a contact force <= 0 somewhere *off*
+    the bridge (the approach track), where :func:`screen_actions` does not look.
+
+    The reward and ``contact_lost`` read only on-bridge values, but the nonlinear solve of such an action
+    lifts a wheel off the approach and so differs from the superposition on the bridge too: its superposed
+    reward is then an estimate, not exact (the oracle's search treats it as exact). Exact and vectorised
+    like :func:`screen_actions` (the same pruning of entries that cannot hold the minimum).
+    """
+    nb, k = br.n_bands, br.n_choices
+    if actions is None:
+        actions = all_actions(nb, k)
+    actions = np.asarray(actions, dtype=np.int64)
+    if br.off_base is None or br.off_delta is None:
+        raise ValueError("contact_lost_off_bridge needs BandResponses from band_responses (off_base)")
+    if br.off_base.size == 0:
+        return np.zeros(actions.shape[0], dtype=bool)
+    # one dummy car body entry (always 0) and the off-bridge forces as "contact entries" with P0 = 1 N
+    q = br.off_base.size
+    fake = BandResponses(
+        base=np.r_[0.0, br.off_base],
+        delta=np.concatenate([np.zeros((nb, k, 1)), br.off_delta], axis=2),
+        n_t=1,
+        static_on=np.ones(q),
+        n_linear_solves=0,
+        histories={},
+    )
+    return np.asarray(screen_actions(fake, actions)["contact_lost"], dtype=bool)
 
 
 def _prune(br: BandResponses) -> tuple[np.ndarray, np.ndarray]:
@@ -433,8 +480,9 @@ def _solver_errors():
     return (DivergenceError, *_SOLVER_ERRORS)
 
 
-def _full_solve_reward(env, profile, action) -> tuple[float, dict | None]:
-    """Reward of ``action`` from the full solve of ``profile``; a solver failure scores as in ``env.step``."""
+def _full_solve_outcome(env, profile, action) -> tuple[float, dict[str, float], dict | None]:
+    """``(reward, terms, summary)`` of ``action`` from the full solve of ``profile``; a solver failure scores
+    as in ``env.step`` (summary None)."""
     from tbi_env import simulate
 
     u = env.unwrapped
@@ -444,13 +492,21 @@ def _full_solve_reward(env, profile, action) -> tuple[float, dict | None]:
         summary = simulate(**kw, irregularity=profile).summary()
     except _solver_errors():
         summary = None
-    r, _ = u.reward_from_summary(summary, a)
-    return float(r), summary
+    r, terms = u.reward_from_summary(summary, a)
+    return float(r), dict(terms), summary
 
 
-def _full_solve_rewards(env, actions: Sequence[Sequence[int]], *, n_threads: int | None = 1) -> list[float]:
-    """Rewards of ``actions`` from full solves of their passage profiles, in one
-    :func:`tbi_env.simulate_batch` call; each equals :func:`_full_solve_reward` of that action (a
+def _full_solve_reward(env, profile, action) -> tuple[float, dict | None]:
+    """Reward of ``action`` from the full solve of ``profile``; a solver failure scores as in ``env.step``."""
+    r, _, summary = _full_solve_outcome(env, profile, action)
+    return r, summary
+
+
+def _full_solve_outcomes(
+    env, actions: Sequence[Sequence[int]], *, n_threads: int | None = 1
+) -> list[tuple[float, dict[str, float]]]:
+    """``(reward, terms)`` of ``actions`` from full solves of their passage profiles, in one
+    :func:`tbi_env.simulate_batch` call; each equals :func:`_full_solve_outcome` of that action (a
     diverging passage scores as in ``env.step``; any other solver error of the batch reruns the passages
     one by one, so that each failure is scored on its own)."""
     u = env.unwrapped
@@ -459,12 +515,18 @@ def _full_solve_rewards(env, actions: Sequence[Sequence[int]], *, n_threads: int
     try:
         results = _solve_all(dict(u.passage_kwargs()), profiles, n_threads=n_threads)
     except _SOLVER_ERRORS:
-        return [_full_solve_reward(env, p, a)[0] for p, a in zip(profiles, acts, strict=True)]
+        return [_full_solve_outcome(env, p, a)[:2] for p, a in zip(profiles, acts, strict=True)]
     out = []
     for res, a in zip(results, acts, strict=True):
         summary = None if isinstance(res, BaseException) else res.summary()
-        out.append(float(u.reward_from_summary(summary, a)[0]))
+        r, terms = u.reward_from_summary(summary, a)
+        out.append((float(r), dict(terms)))
     return out
+
+
+def _full_solve_rewards(env, actions: Sequence[Sequence[int]], *, n_threads: int | None = 1) -> list[float]:
+    """Rewards of ``actions`` from full solves of their passage profiles (:func:`_full_solve_outcomes`)."""
+    return [r for r, _ in _full_solve_outcomes(env, actions, n_threads=n_threads)]
 
 
 def _passage_profile(u, action):
@@ -474,7 +536,32 @@ def _passage_profile(u, action):
     return u.treated_sample(a).profile()
 
 
-def _fallback_search(env, t0, reason: str) -> OracleResult:
+@dataclass(kw_only=True, eq=False)
+class _Search:
+    """Everything :func:`_search` learnt about one scenario: what :func:`oracle_search` reports and what
+    :func:`agents.full_feedback.full_feedback` records (one code path for both).
+
+    ``fallback`` (a reason) when a linear solve failed: then ``actions`` are the fallback candidates, all
+    fully solved, and ``lin``/``lost``/``upper_bound``/``lin_terms`` are None.
+    """
+
+    actions: np.ndarray  # (n_a, n_bands)
+    lin: np.ndarray | None  # (n_a,) superposed reward (exact where not lost, an estimate where lost)
+    lin_terms: list[dict[str, float]] | None  # (n_a) reward terms of ``lin``
+    lost: np.ndarray | None  # (n_a,) superposed response loses contact
+    upper_bound: np.ndarray | None  # (n_a,) proven upper bound of the true reward (= lin where not lost)
+    full_rewards: dict[int, float]  # {i: reward} of the full solves select_best counts
+    full_terms: dict[int, dict[str, float]]  # {i: terms} of every full solve made (speculative included)
+    best_index: int
+    best_reward: float  # from the full solve (verification)
+    proven: bool
+    n_full_solves: int  # select_best's full solves plus the verification solve (if one was needed)
+    n_linear_solves: int
+    fallback: str | None = None
+    responses: BandResponses | None = None
+
+
+def _fallback_core(env, n_threads: int | None = 1) -> _Search:
     """When a linear solve fails: the best of a small candidate set by full solves (not proven)."""
     u = env.unwrapped
     nb = int(u.n_bands)
@@ -484,22 +571,150 @@ def _fallback_search(env, t0, reason: str) -> OracleResult:
             a = np.zeros(nb, dtype=np.int64)
             a[b] = m
             cands.append(a)
-    best = None
-    for a, r in zip(cands, _full_solve_rewards(env, cands), strict=True):  # one batch of independent solves
-        if best is None or r > best[1]:
-            best = (tuple(int(x) for x in a), r)
+    outs = _full_solve_outcomes(env, cands, n_threads=n_threads)  # one batch of independent solves
+    best_i = -1
+    for i, (r, _) in enumerate(outs):
+        if best_i < 0 or r > outs[best_i][0]:
+            best_i = i
+    return _Search(
+        actions=np.asarray(cands, dtype=np.int64),
+        lin=None,
+        lin_terms=None,
+        lost=None,
+        upper_bound=None,
+        full_rewards={i: r for i, (r, _) in enumerate(outs)},
+        full_terms={i: t for i, (_, t) in enumerate(outs)},
+        best_index=best_i,
+        best_reward=float(outs[best_i][0]),
+        proven=False,
+        n_full_solves=len(cands),
+        n_linear_solves=0,
+    )
+
+
+def _fallback_search(env, t0, reason: str) -> OracleResult:
+    """When a linear solve fails: the best of a small candidate set by full solves (not proven)."""
+    s = _fallback_core(env, n_threads=1)
     return OracleResult(
-        action=best[0],
-        reward=best[1],
+        action=tuple(int(x) for x in s.actions[s.best_index]),
+        reward=s.best_reward,
         predicted_reward=float("nan"),
         superposition_error=float("nan"),
         proven=False,
-        n_candidates=len(cands),
+        n_candidates=int(s.actions.shape[0]),
         n_linear_solves=0,
-        n_full_solves=len(cands),
+        n_full_solves=s.n_full_solves,
         n_contact_lost=0,
         wall_time_s=time.perf_counter() - t0,
         runner_up={"fallback": reason},
+    )
+
+
+def _check_search_args(max_full_solves, batch_size) -> int:
+    if int(max_full_solves) < 0:
+        raise ValueError(f"max_full_solves must be >= 0, got {max_full_solves}")
+    if int(batch_size) < 1:
+        raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+    return int(batch_size)
+
+
+def _search(env, *, max_full_solves: int = 64, batch_size: int = 8, n_threads: int | None = 1) -> _Search:
+    """The oracle's search of the env's current scenario/passage (see :func:`oracle_search`): linear
+    screening of every action, the bounds, :func:`select_best`'s full solves and the verification solve of
+    the chosen action. Raises like the linear solves when they fail (the caller falls back)."""
+    batch_size = _check_search_args(max_full_solves, batch_size)
+    u = env.unwrapped
+    br = band_responses(env, n_threads=n_threads)
+    scr = screen_actions(br)
+    actions = scr["actions"]
+    n_a = actions.shape[0]
+    template = dict(br.histories["base_summary"])
+
+    def reward_of(cb, ur, lost, a, sep):
+        s = dict(template)
+        s.update(
+            carbody_acceleration_max=float(cb),
+            unloading_ratio_max=float(ur),
+            contact_lost=bool(lost),
+            separation_max=float(sep),
+        )
+        r, terms = u.reward_from_summary(s, a)
+        return float(r), terms
+
+    lost = scr["contact_lost"]
+    # kept contact: exact. Lost contact: an estimate for the search order only — unloading ratio 1 and a
+    # lift of about the linear solution's tension over the Hertz stiffness (-min(F/P0) * P0 / k_H)
+    import tbi_env
+
+    k_h = float(tbi_env.load_model(_passage_kwargs(env)["model"]).contact.hertz_stiffness)
+    lift = np.maximum(0.0, -scr["load_ratio_min"]) * float(np.mean(br.static_on)) / k_h  # (n_a,) [m]
+    lin_out = [
+        reward_of(
+            scr["carbody_acceleration_max"][i],
+            1.0 if lost[i] else scr["unloading_ratio_max"][i],
+            lost[i],
+            actions[i],
+            lift[i] if lost[i] else -1e-6,
+        )
+        for i in range(n_a)
+    ]
+    lin = np.array([r for r, _ in lin_out])
+    # proven upper bound for contact-losing candidates: unloading ratio exactly 1, no car body acceleration
+    # and the smallest possible lift (0); valid for a reward that does not increase with any of the three
+    ub = lin.copy()
+    for i in np.flatnonzero(lost):
+        ub[i] = reward_of(0.0, 1.0, True, actions[i], 0.0)[0]
+
+    def profile_of(a):  # exactly the profile env.step passes to the solver
+        return _passage_profile(u, a)
+
+    leave = np.flatnonzero(~actions.any(axis=1))  # the all-leave action (do-nothing)
+    full_terms: dict[int, dict[str, float]] = {}
+
+    def one_reward(i):
+        r, terms, _ = _full_solve_outcome(env, profile_of(actions[i]), actions[i])
+        full_terms[int(i)] = terms
+        return r
+
+    def batch_rewards(idx):
+        outs = _full_solve_outcomes(env, [actions[i] for i in idx], n_threads=n_threads)
+        for i, (_, terms) in zip(idx, outs, strict=True):
+            full_terms[int(i)] = terms
+        return [r for r, _ in outs]
+
+    sel = select_best(
+        lin,
+        lost,
+        ub,
+        one_reward,
+        max_full_solves=max_full_solves,
+        always=leave,
+        batch_size=batch_size,
+        full_reward_batch=None if batch_size <= 1 else batch_rewards,
+    )
+    best_i, full_rewards = sel["index"], dict(sel["full_rewards"])
+    n_full, proven = sel["n_full_solves"], sel["proven"]
+    if best_i in full_rewards:
+        r_full = full_rewards[best_i]
+    else:
+        a_best = actions[best_i]
+        r_full, terms, _ = _full_solve_outcome(env, profile_of(a_best), a_best)
+        full_terms[int(best_i)] = terms
+        n_full += 1
+    return _Search(
+        actions=actions,
+        lin=lin,
+        lin_terms=[t for _, t in lin_out],
+        lost=np.asarray(lost, dtype=bool),
+        upper_bound=ub,
+        full_rewards=full_rewards,
+        full_terms=full_terms,
+        best_index=int(best_i),
+        best_reward=float(r_full),
+        proven=bool(proven),
+        n_full_solves=int(n_full),
+        n_linear_solves=br.n_linear_solves,
+        responses=br,
     )
 
 
@@ -522,83 +737,18 @@ def oracle_search(
         Threads of each batch (None: the machine's cores). 1 by default: the benchmark runs one oracle per
         worker process. The result does not depend on it.
     """
-    if int(max_full_solves) < 0:
-        raise ValueError(f"max_full_solves must be >= 0, got {max_full_solves}")
-    if int(batch_size) < 1:
-        raise ValueError(f"batch_size must be >= 1, got {batch_size}")
-    batch_size = int(batch_size)
+    _check_search_args(max_full_solves, batch_size)
     t0 = time.perf_counter()
-    u = env.unwrapped
     try:
-        br = band_responses(env, n_threads=n_threads)
+        s = _search(env, max_full_solves=max_full_solves, batch_size=batch_size, n_threads=n_threads)
     except _solver_errors() as exc:  # a linear solve failed: no superposition for this scenario
         return _fallback_search(env, t0, f"{type(exc).__name__}: {exc}")
-    scr = screen_actions(br)
-    actions = scr["actions"]
-    n_a = actions.shape[0]
-    template = dict(br.histories["base_summary"])
+    return _oracle_result(s, t0)
 
-    def reward_of(cb, ur, lost, a, sep):
-        s = dict(template)
-        s.update(
-            carbody_acceleration_max=float(cb),
-            unloading_ratio_max=float(ur),
-            contact_lost=bool(lost),
-            separation_max=float(sep),
-        )
-        return float(u.reward_from_summary(s, a)[0])
 
-    lost = scr["contact_lost"]
-    # kept contact: exact. Lost contact: an estimate for the search order only — unloading ratio 1 and a
-    # lift of about the linear solution's tension over the Hertz stiffness (-min(F/P0) * P0 / k_H)
-    import tbi_env
-
-    k_h = float(tbi_env.load_model(_passage_kwargs(env)["model"]).contact.hertz_stiffness)
-    lift = np.maximum(0.0, -scr["load_ratio_min"]) * float(np.mean(br.static_on)) / k_h  # (n_a,) [m]
-    lin = np.array(
-        [
-            reward_of(
-                scr["carbody_acceleration_max"][i],
-                1.0 if lost[i] else scr["unloading_ratio_max"][i],
-                lost[i],
-                actions[i],
-                lift[i] if lost[i] else -1e-6,
-            )
-            for i in range(n_a)
-        ]
-    )
-    # proven upper bound for contact-losing candidates: unloading ratio exactly 1, no car body acceleration
-    # and the smallest possible lift (0); valid for a reward that does not increase with any of the three
-    ub = lin.copy()
-    for i in np.flatnonzero(lost):
-        ub[i] = reward_of(0.0, 1.0, True, actions[i], 0.0)
-
-    def profile_of(a):  # exactly the profile env.step passes to the solver
-        return _passage_profile(u, a)
-
-    leave = np.flatnonzero(~actions.any(axis=1))  # the all-leave action (do-nothing)
-
-    def batch_rewards(idx):
-        return _full_solve_rewards(env, [actions[i] for i in idx], n_threads=n_threads)
-
-    sel = select_best(
-        lin,
-        lost,
-        ub,
-        lambda i: _full_solve_reward(env, profile_of(actions[i]), actions[i])[0],
-        max_full_solves=max_full_solves,
-        always=leave,
-        batch_size=batch_size,
-        full_reward_batch=None if batch_size <= 1 else batch_rewards,
-    )
-    best_i, full_rewards = sel["index"], sel["full_rewards"]
-    n_full, proven = sel["n_full_solves"], sel["proven"]
-    a_best = tuple(int(x) for x in actions[best_i])
-    if best_i in full_rewards:
-        r_full = full_rewards[best_i]
-    else:
-        r_full, _ = _full_solve_reward(env, profile_of(a_best), a_best)
-        n_full += 1
+def _oracle_result(s: _Search, t0: float) -> OracleResult:
+    """The :class:`OracleResult` of a (non-fallback) :func:`_search`."""
+    lin, lost, actions, best_i = s.lin, s.lost, s.actions, s.best_index
     # runner-up by prediction, for the record
     order = np.argsort(-np.where(lost, -np.inf, lin))
     ru = next((int(j) for j in order if j != best_i), None)
@@ -608,14 +758,14 @@ def oracle_search(
         else {"action": [int(x) for x in actions[ru]], "predicted_reward": float(lin[ru])}
     )
     return OracleResult(
-        action=a_best,
-        reward=float(r_full),
+        action=tuple(int(x) for x in actions[best_i]),
+        reward=float(s.best_reward),
         predicted_reward=float(lin[best_i]),
-        superposition_error=float(abs(lin[best_i] - r_full)),
-        proven=bool(proven),
-        n_candidates=int(n_a),
-        n_linear_solves=br.n_linear_solves,
-        n_full_solves=n_full,
+        superposition_error=float(abs(lin[best_i] - s.best_reward)),
+        proven=bool(s.proven),
+        n_candidates=int(actions.shape[0]),
+        n_linear_solves=s.n_linear_solves,
+        n_full_solves=s.n_full_solves,
         n_contact_lost=int(lost.sum()),
         wall_time_s=time.perf_counter() - t0,
         runner_up=runner,

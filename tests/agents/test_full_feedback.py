@@ -1,0 +1,226 @@
+"""Full-feedback data (agents.full_feedback): every action's reward against env.step, the dataset file."""
+
+import json
+
+import numpy as np
+import pytest
+
+from agents import full_feedback as F
+from agents.evaluation import make_eval_env
+from agents.oracle import all_actions, oracle_search
+from tbi_env.executor import LocalExecutor
+
+SPLIT = "train"
+
+
+@pytest.fixture
+def env(two_band_env_kwargs):
+    e = make_eval_env(two_band_env_kwargs)
+    yield e
+    e.close()
+
+
+def _step_all(env, k, actions):
+    out = []
+    for a in actions:
+        env.reset(options={"scenario": k, "split": SPLIT})
+        _, r, _, _, info = env.step(np.asarray(a))
+        out.append((r, info))
+    return out
+
+
+@pytest.mark.parametrize("k", [0, 1, 2])
+def test_full_feedback__rewards_are_those_of_env_step(env, k):
+    fb = F.scenario_feedback(env, SPLIT, k)
+    assert fb.actions.shape == (9, 2) and np.array_equal(fb.actions, all_actions(2, 3))
+    assert fb.term_names == tuple(env.unwrapped.reward_terms)
+    steps = _step_all(env, k, fb.actions)
+    for i, (r, info) in enumerate(steps):
+        if fb.exact[i]:  # contact kept everywhere: the nonlinear solve keeps it too
+            assert not info["contact_lost"], i
+        if fb.full_solved[i]:  # the same solve as env.step: bit for bit
+            assert fb.rewards[i] == r, i
+            assert fb.terms[i].tolist() == [info[n] for n in fb.term_names], i
+        elif fb.exact[i]:  # superposition: exact up to its rounding
+            assert fb.rewards[i] == pytest.approx(r, rel=1e-9, abs=1e-12), i
+            assert fb.terms[i] == pytest.approx([info[n] for n in fb.term_names], rel=1e-9, abs=1e-12)
+        elif fb.lost_off_bridge[i]:  # no bound known
+            assert fb.upper_bound[i] == np.inf, i
+        else:  # contact lost on the bridge and not solved: the oracle's bound
+            assert fb.upper_bound[i] >= r, i
+        assert sum(fb.terms[i].tolist()) == pytest.approx(fb.rewards[i], rel=1e-12, abs=1e-12)
+    # the oracle's own search gives the same choice (one code path)
+    env.reset(options={"scenario": k, "split": SPLIT})
+    res = oracle_search(env)
+    assert tuple(fb.best_action.tolist()) == res.action
+    assert fb.best_reward == res.reward and fb.proven == res.proven
+    assert fb.n_full_solves == res.n_full_solves
+    assert fb.full_solved[fb.best_index]
+    if fb.proven:  # the best known reward is the best of all actions (step rewards, rounding aside)
+        assert fb.best_reward >= max(r for r, _ in steps) - 1e-6
+
+
+def test_full_feedback__exact_entries_exist_and_some_are_checked(env):
+    """Guard: the scenarios above include exact-but-unsolved actions (the rtol check is exercised)."""
+    n = 0
+    for k in (1, 2):
+        fb = F.scenario_feedback(env, SPLIT, k)
+        n += int((fb.exact & ~fb.full_solved).sum())
+    assert n >= 3
+
+
+def test_full_feedback__contact_lost_off_the_bridge_is_not_exact(env):
+    """Train scenario 1: grinding both bands keeps on-bridge contact in the superposition but loses it on the
+    approach; env.step then differs from the superposition by far more than rounding (the oracle's search
+    counts the action as exact: the dataset flags it)."""
+    fb = F.scenario_feedback(env, SPLIT, 1)
+    i = int(F.action_index([1, 1], 3))
+    assert fb.lost_off_bridge[i] and not fb.exact[i] and not fb.full_solved[i]
+    ((r, info),) = _step_all(env, 1, [fb.actions[i]])
+    assert not info["contact_lost"]  # on the bridge, as the superposition says
+    assert abs(fb.rewards[i] - r) > 1e-6 * abs(r)  # but not the same response
+
+
+def test_full_feedback__rejects_a_wrong_observation(env):
+    obs, _ = env.reset(options={"scenario": 0, "split": SPLIT})
+    with pytest.raises(ValueError, match="observation must have shape"):
+        F.full_feedback(env, obs[:-1])
+    with pytest.raises(ValueError, match="max_full_solves"):
+        F.full_feedback(env, obs, max_full_solves=-1)
+
+
+def test_action_index__rows_of_all_actions():
+    acts = all_actions(3, 3)
+    assert np.array_equal(F.action_index(acts, 3), np.arange(27))
+    assert int(F.action_index([2, 0, 1], 3)) == 19
+    with pytest.raises(ValueError, match="action codes"):
+        F.action_index([3, 0], 3)
+
+
+class _Reversed(LocalExecutor):
+    def __init__(self):
+        super().__init__(1)
+        self.order = []
+
+    def map(self, fn, tasks, *, progress=None):
+        for tid, payload in reversed(list(dict(tasks).items())):
+            self.order.append(tid)
+            yield tid, fn(payload)
+
+
+def test_generate_dataset__same_bytes_for_any_worker_count_and_checked_on_load(
+    tmp_path, two_band_env_kwargs, env
+):
+    ks = [0, 1, 2]
+    p1 = F.generate_dataset(ks, out=tmp_path / "w1.npz", env_kwargs=two_band_env_kwargs, n_workers=1)
+    # another completion order (as several workers give): a local executor that yields the tasks reversed
+    ex = _Reversed()
+    p2 = F.generate_dataset(ks, out=tmp_path / "w2.npz", env_kwargs=two_band_env_kwargs, executor=ex)
+    assert ex.order == ["train|2", "train|1", "train|0"]
+    assert p1.read_bytes() == p2.read_bytes()
+    assert not (tmp_path / "w1.parts").exists()
+    ds = F.load_dataset(p1)
+    meta = json.loads((tmp_path / "w1.json").read_text())
+    assert meta["env_kwargs"] == two_band_env_kwargs and meta["n_scenarios"] == 3
+    assert meta["scenarios"] == "0-2" and len(meta["sha256"]) == 64
+    assert ds.obs.dtype == np.float32 and ds.obs.shape == (3, env.observation_space.shape[0])
+    assert ds.rewards.shape == (3, 9) and ds.terms.shape == (3, 9, 3) and ds.split == SPLIT
+    for row, k in enumerate(ks):
+        fb = F.scenario_feedback(env, SPLIT, k)
+        obs, _ = env.reset(options={"scenario": k, "split": SPLIT})
+        assert np.array_equal(ds.obs[row], obs)
+        assert np.array_equal(ds.rewards[row], fb.rewards)
+        assert np.array_equal(ds.exact[row], fb.exact)
+        assert np.array_equal(ds.full_solved[row], fb.full_solved)
+        assert ds.best_index[row] == fb.best_index and ds.best_reward[row] == fb.best_reward
+    sub = ds.subset([2, 0])
+    assert sub.scenarios.tolist() == [2, 0] and np.array_equal(sub.rewards[1], ds.rewards[0])
+
+
+def test_load_dataset__a_tampered_file_fails_the_checksum(tmp_path, two_band_env_kwargs):
+    p = F.generate_dataset([3], out=tmp_path / "d.npz", env_kwargs=two_band_env_kwargs, n_workers=1)
+    data = bytearray(p.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    p.write_bytes(bytes(data))
+    with pytest.raises(ValueError, match="sha256"):
+        F.load_dataset(p)
+    (tmp_path / "d.json").unlink()
+    with pytest.raises(ValueError, match="no sidecar"):
+        F.load_dataset(p)
+
+
+def test_generate_dataset__resumes_an_interrupted_run(tmp_path, two_band_env_kwargs, monkeypatch):
+    real = F._feedback_task
+    calls = []
+
+    def failing(payload):
+        if payload[2] == 1:
+            raise KeyboardInterrupt  # interrupted after scenario 0
+        calls.append(payload[2])
+        return real(payload)
+
+    monkeypatch.setattr(F, "_feedback_task", failing)
+    with pytest.raises(KeyboardInterrupt):
+        F.generate_dataset([0, 1], out=tmp_path / "r.npz", env_kwargs=two_band_env_kwargs, n_workers=1)
+    assert (tmp_path / "r.parts" / "0.npz").is_file() and not (tmp_path / "r.npz").exists()
+
+    def counting(payload):
+        calls.append(payload[2])
+        return real(payload)
+
+    monkeypatch.setattr(F, "_feedback_task", counting)
+    calls.clear()
+    p = F.generate_dataset([0, 1], out=tmp_path / "r.npz", env_kwargs=two_band_env_kwargs, n_workers=1)
+    assert calls == [1]  # scenario 0 came from the parts folder
+    fresh = F.generate_dataset(
+        [0, 1], out=tmp_path / "f.npz", env_kwargs=two_band_env_kwargs, n_workers=1, resume=False
+    )
+    assert p.read_bytes() == fresh.read_bytes()
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--scenarios", "5-2"], "empty"),
+        (["--scenarios", "0-1", "--split", "validation", "--out", "x.txt"], "ending in .npz"),
+        (["--scenarios", "0-2000", "--split", "test"], "outside the split"),
+        (["--scenarios", "0", "--n-workers", "0"], "--n-workers"),
+        (["--scenarios", "0", "--env-kwargs", '{"model": "no-such-model"}'], "env_kwargs"),
+    ],
+)
+def test_cli__bad_input_is_one_line_and_exit_code_2(tmp_path, capsys, args, message):
+    argv = list(args)
+    if "--out" not in argv:
+        argv += ["--out", str(tmp_path / "d.npz")]
+    assert F.main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("agents.full_feedback: error:") and message in err
+    assert len(err.strip().splitlines()) == 1
+
+
+def test_cli__argparse_refuses_bad_json(tmp_path):
+    with pytest.raises(SystemExit) as exc:
+        F.main(["--scenarios", "0", "--out", str(tmp_path / "d.npz"), "--env-kwargs", "{bad"])
+    assert exc.value.code == 2
+
+
+def test_cli__writes_the_dataset(tmp_path, two_band_env_kwargs, capsys):
+    out = tmp_path / "sub" / "t.npz"
+    rc = F.main(
+        [
+            "--scenarios",
+            "0,3",
+            "--out",
+            str(out),
+            "--n-workers",
+            "1",
+            "--env-kwargs",
+            json.dumps(two_band_env_kwargs),
+            "--no-progress",
+        ]
+    )
+    assert rc == 0
+    ds = F.load_dataset(out)
+    assert ds.scenarios.tolist() == [0, 3]
+    assert ds.meta["command"].startswith("python -m agents.full_feedback --scenarios 0,3")
+    assert "2 train scenarios x 9 actions" in capsys.readouterr().out
