@@ -6,6 +6,7 @@ fields): :class:`~tbi_env.envs.maintenance.MaintenanceModel` (its
 :class:`~tbi_env.envs.maintenance.Method` objects, or a preset name:
 :func:`~tbi_env.envs.maintenance.maintenance_preset_names`), :class:`~tbi_env.envs.reward.RewardFn`,
 :class:`~tbi_env.envs.deterioration.DeteriorationModel`, :class:`~tbi_env.envs.scenarios.ScenarioGenerator`.
+:class:`~tbi_env.envs.wrappers.DiscreteActions` trains on a list of actions (``Discrete(k)``).
 """
 
 from tbi_env.envs.deterioration import DeteriorationModel
@@ -30,6 +31,7 @@ from tbi_env.envs.scenarios import (
     n_scenarios,
 )
 from tbi_env.envs.track_maintenance import DEFAULT_BANDS, TrackMaintenanceEnv
+from tbi_env.envs.wrappers import DiscreteActions
 
 __all__ = [
     "DEFAULT_BANDS",
@@ -42,6 +44,7 @@ __all__ = [
     "SPLIT_SIZES",
     "TAMP",
     "DeteriorationModel",
+    "DiscreteActions",
     "MaintenanceModel",
     "Method",
     "RewardFn",
