@@ -16,6 +16,9 @@ above all — is evaluated live. The benchmark prints and writes, into ``--out``
   scenario set version, reference set and spot check, versions, date, machine, wall time);
 - ``benchmark.png`` — per-episode returns of each policy (box and points) with the mean and its CI.
 
+Fitted baselines (``--fitted POLICY.json``, :mod:`agents.fitted`) are evaluated live on every benchmark
+scenario like the ``--ppo`` models (``meta["fitted"]`` names them).
+
 Every input is checked before anything runs — above all every ``--ppo`` model (a stable-baselines3 zip
 of the env's observation and action spaces, its normalisation statistics readable) — and the files are
 written atomically. **A model zip holds pickles and executes code when loaded: evaluate only files you
@@ -455,6 +458,7 @@ def run_benchmark(
     *,
     policies: Sequence[str] = DEFAULT_POLICIES,
     ppo: Sequence[str] = (),
+    fitted: Sequence[str] = (),
     scenarios: Sequence[int] | None = None,
     oracle_scenarios: Sequence[int] | None = None,
     split: str = "test",
@@ -490,6 +494,9 @@ def run_benchmark(
         Saved PPO models (``.zip``). **A model zip holds pickles and executes code when loaded: evaluate
         only files you trust.** Their statistics are read from the JSON saved next to them
         (``vecnormalize.json``); a legacy ``vecnormalize.pkl`` only with ``allow_pickle``.
+    fitted : sequence of path
+        Fitted baselines (JSON of :func:`agents.fitted.save_policy`), evaluated live on ``scenarios`` like
+        the ``ppo`` models.
     scenarios : sequence of int, optional
         Scenarios of ``split`` for every policy but the oracle (default: the whole split, 2 000 for test).
     oracle_scenarios : sequence of int, optional
@@ -544,7 +551,7 @@ def run_benchmark(
     twice = sorted({n for n in names if names.count(n) > 1})
     if twice:
         raise ValueError(f"policies: {twice} given twice")
-    if not names and not ppo:
+    if not names and not ppo and not fitted:
         raise ValueError("no policy to evaluate: give --policies and/or --ppo MODEL.zip")
     if isinstance(n_workers, bool) or not isinstance(n_workers, int) or not 1 <= n_workers <= 256:
         raise ValueError(f"n_workers must be an integer in 1..256, got {n_workers!r}")
@@ -595,6 +602,22 @@ def run_benchmark(
                 f"MultiDiscrete({nvec}) (trained with other env_kwargs?)"
             )
         ppo_pols.append(pol)
+    fitted_pols = []
+    for path in fitted:  # every fitted policy read and checked against the env's spaces first
+        from agents.fitted import load_policy
+
+        try:
+            pol = load_policy(path)
+        except ValueError as exc:
+            raise ValueError(f"--fitted {str(path)!r}: {exc}") from None
+        lay = pol.layout
+        if (lay.n_obs,) != obs_shape or [lay.n_choices] * lay.n_bands != nvec:
+            raise ValueError(
+                f"--fitted {str(path)!r}: the policy's observations ({lay.n_obs},) and actions "
+                f"MultiDiscrete({[lay.n_choices] * lay.n_bands}) are not the env's {obs_shape} and "
+                f"MultiDiscrete({nvec}) (fitted with other env_kwargs?)"
+            )
+        fitted_pols.append(pol)
     if "oracle" in names and not oracle_scenarios:
         log("oracle: no oracle scenario among the benchmark scenarios; the oracle is left out")
         names.remove("oracle")
@@ -608,7 +631,8 @@ def run_benchmark(
     ):
         return _evaluate_and_write(
             names=names,
-            ppo_pols=ppo_pols,
+            ppo_pols=ppo_pols + fitted_pols,
+            n_fitted=len(fitted_pols),
             scenarios=scenarios,
             oracle_scenarios=oracle_scenarios,
             split=split,
@@ -650,6 +674,7 @@ def _evaluate_and_write(
     ppo_pols,
     scenarios,
     oracle_scenarios,
+    n_fitted=0,
     split,
     env_kwargs,
     out: Path,
@@ -700,7 +725,8 @@ def _evaluate_and_write(
     )
     if "threshold-tuned" in ref_info.get("used_for", {}):  # filled only when the set is used
         info.setdefault("grid_search", ref.meta.get("grid_search"))
-    ppo_names = [n for n in pols if n not in DEFAULT_POLICIES]
+    ppo_names = [n for n in pols if n not in DEFAULT_POLICIES]  # the PPO models and the fitted policies
+    fitted_names = ppo_names[len(ppo_names) - n_fitted :] if n_fitted else []
     # one job of independent tasks for every live policy (each on its scenarios), journalled in `out`
     jobs = {p: (pols[p], want[p]) for p in live_names}
     jobs.update({n: (pols[n], list(scenarios)) for n in ppo_names})
@@ -782,6 +808,7 @@ def _evaluate_and_write(
         "limits": limits,
         "policies": pol_meta,
         "policy_info": info,
+        "fitted": fitted_names,
         "reference": ref_info,
         "started_utc": started.isoformat(timespec="seconds"),
         "wall_time_s": round(time.perf_counter() - t0, 1),
@@ -823,6 +850,13 @@ def build_parser(parser: argparse.ArgumentParser | None = None) -> argparse.Argu
         metavar="MODEL.zip",
         help="saved PPO models to evaluate (all checked before anything runs; a model zip holds pickles "
         "and executes code when loaded: only files you trust)",
+    )
+    p.add_argument(
+        "--fitted",
+        nargs="*",
+        default=[],
+        metavar="POLICY.json",
+        help="fitted baselines (JSON of python -m agents.fitted), evaluated like the --ppo models",
     )
     p.add_argument(
         "--allow-pickle",
@@ -936,6 +970,7 @@ def run_from_args(args) -> int:
     summary = run_benchmark(
         policies=names,
         ppo=args.ppo,
+        fitted=args.fitted,
         scenarios=scen,
         oracle_scenarios=oscen,
         split=args.split,
@@ -958,12 +993,17 @@ def run_from_args(args) -> int:
         from agents.evaluation import read_csv
         from agents.seed_study import study_report
 
-        ppo_names = [r["policy"] for r in summary["results"] if r["policy"] not in DEFAULT_POLICIES]
+        fitted_names = list(summary["meta"].get("fitted") or [])
+        ppo_names = [
+            r["policy"]
+            for r in summary["results"]
+            if r["policy"] not in DEFAULT_POLICIES and r["policy"] not in fitted_names
+        ]
         report = study_report(
             read_csv(args.out / "episodes.csv"),
             limits=summary["meta"]["limits"],
             groups={"ppo": ppo_names} if ppo_names else {},
-            baselines=[n for n in names if n != "oracle"],
+            baselines=[n for n in names if n != "oracle"] + fitted_names,
             out=args.out,
             seed=args.seed,
             plot=False,

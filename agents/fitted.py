@@ -37,7 +37,8 @@ Serialisation
 -------------
 :func:`policy_to_json` / :func:`save_policy` write a policy as JSON (format ``"tbi-env fitted policy"``,
 the observation layout, the parameters, the dataset's sha256); :func:`load_policy` reads it back into a
-:class:`~agents.baselines.Policy`. Evaluate one on the test split with :mod:`agents.evaluation`, e.g.
+:class:`~agents.baselines.Policy`. The benchmark evaluates them with ``python -m agents.benchmark --fitted
+POLICY.json ...``; or use :mod:`agents.evaluation` directly, e.g.
 ``evaluate_many({"ridge-greedy": (load_policy(path), range(2000))}, split="test", env_kwargs=...)``.
 
 Command line::
@@ -245,7 +246,17 @@ class RewardModelPolicy(Policy):
         return self.candidates[np.argmax(self.predicted_rewards(obs), axis=1)]
 
     def describe(self):
-        return {"name": self.name, "n_candidates": int(self.candidates.shape[0]), "lambda": self.lam}
+        import hashlib
+
+        h = hashlib.sha256()
+        for a in (self.candidates, self.coef, self.intercept, self.mean, self.scale):
+            h.update(np.ascontiguousarray(a).tobytes())
+        return {
+            "name": self.name,
+            "n_candidates": int(self.candidates.shape[0]),
+            "lambda": self.lam,
+            "parameters_sha256": h.hexdigest()[:16],  # what defines its actions (for journals)
+        }
 
 
 # --------------------------------------------------------------------------------------------------

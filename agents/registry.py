@@ -175,9 +175,10 @@ def build_policies(
     ----------
     names : sequence of str
         Built-in policies (:data:`BUILTIN_POLICIES`).
-    ppo_paths : sequence of path
+    ppo_paths : sequence of path or policy
         Saved PPO models (``.zip``, see :class:`agents.evaluation.SB3Policy`; a model zip holds pickles
-        that execute code when loaded: load only files you trust).
+        that execute code when loaded: load only files you trust), or policy objects (anything with
+        ``predict`` and a ``name``, e.g. :func:`agents.fitted.load_policy`), used as they are.
     cache_dir : path, optional
         Cache of the grid-search and oracle results; ``None``: no cache.
     scratch_dir : path, optional
@@ -257,7 +258,8 @@ def build_policies(
                 f"unknown policy {n!r}; choose from {BUILTIN_POLICIES} (PPO models via --ppo PATH)"
             )
     for p in ppo_paths:
-        pol = p if isinstance(p, SB3Policy) else SB3Policy(p, allow_pickle=allow_pickle)
+        # a path is a saved PPO model; a policy object (a fitted baseline of agents.fitted) is used as is
+        pol = p if hasattr(p, "predict") else SB3Policy(p, allow_pickle=allow_pickle)
         name = pol.name
         i = 2
         while name in policies:
