@@ -139,6 +139,12 @@ class BandResponses:
         step not in ``on_bridge``) [N], same superposition as ``base`` / ``delta``. The reward reads only
         on-bridge values, but a wheel that lifts off the approach track changes the on-bridge response
         too: superposition is exact only where these stay > 0 as well (:func:`contact_lost_off_bridge`).
+    filtered : BandResponses or None
+        For an env with the standard metrics (``TrackMaintenance-v1``, ``env.unwrapped.metrics``): the same
+        superposition of the *filtered* quantities the v1 reward reads, in the same layout: the central car
+        body's acceleration weighted with EN 12299's Wb [m/s²] and ``Q0 + lowpass(F - Q0)`` on the bridge,
+        the wheel forces low-passed as EN 14363 prescribes [N] (both filters are linear, so the filtered
+        response of an action is the sum of the filtered band responses). None for an env without metrics.
     """
 
     base: np.ndarray
@@ -149,6 +155,7 @@ class BandResponses:
     histories: dict = field(repr=False)
     off_base: np.ndarray | None = field(default=None, repr=False)
     off_delta: np.ndarray | None = field(default=None, repr=False)
+    filtered: BandResponses | None = field(default=None, repr=False)
 
     @property
     def n_bands(self) -> int:
@@ -238,6 +245,9 @@ def band_responses(env, *, keep_histories: bool = False, n_threads: int | None =
             ]
         )
 
+    metrics = getattr(u, "metrics", None)
+    vec_f = None if metrics is None else _filtered_vector(metrics, res0, cv, on)
+
     def hist(res):
         return {k: np.asarray(getattr(res, k), dtype=float) for k in _HIST_KEYS}
 
@@ -259,6 +269,10 @@ def band_responses(env, *, keep_histories: bool = False, n_threads: int | None =
         "base_summary": res_r.summary(),
     }
     delta = np.zeros((nb, k, base.size))
+    if vec_f is not None:
+        vf0 = vec_f(res0)
+        base_f = vec_f(res_r)
+        delta_f = np.zeros((nb, k, base_f.size))
     f0_off = off(res0)
     off_base = off(res_r)
     off_delta = np.zeros((nb, k, off_base.size))
@@ -271,10 +285,22 @@ def band_responses(env, *, keep_histories: bool = False, n_threads: int | None =
         n_solves += 1
         check(res)
         delta[b, m] = vec(res) - v0
+        if vec_f is not None:
+            delta_f[b, m] = vec_f(res) - vf0
         off_delta[b, m] = off(res) - f0_off
         if keep_histories:
             h = hist(res)
             hists[(b, m)] = {k: h[k] - h0[k] for k in _HIST_KEYS}
+    filtered = None
+    if vec_f is not None:
+        filtered = BandResponses(
+            base=base_f,
+            delta=delta_f,
+            n_t=int(res0.time.size),
+            static_on=static_on,
+            n_linear_solves=0,
+            histories={},
+        )
     return BandResponses(
         base=base,
         delta=delta,
@@ -284,7 +310,34 @@ def band_responses(env, *, keep_histories: bool = False, n_threads: int | None =
         histories=hists,
         off_base=off_base,
         off_delta=off_delta,
+        filtered=filtered,
     )
+
+
+def _filtered_vector(metrics, res0, cv: int, on: np.ndarray):
+    """``vec_f(res)``: ``[Wb(carbody[:, cv]) (n_t,), (Q0 + lowpass(F - Q0))[on] (n_on,)]`` with the filters
+    of ``metrics`` (:class:`tbi_env.envs.metrics.StandardMetrics`), at the sampling rate it uses."""
+    from tbi_env.envs.metrics import lowpass, wb_filter
+
+    t = np.asarray(res0.time, dtype=float)
+    if t.size < 2:
+        raise ValueError(f"a passage needs at least 2 records to be filtered, got {t.size}")
+    fs = 1.0 / float(np.median(np.diff(t)))
+    q0 = np.asarray(res0.static_wheel_loads, dtype=float)
+
+    def vec_f(res):
+        F = np.asarray(res.contact_force, dtype=float)
+        dq = lowpass(
+            F - q0[None, :], fs, metrics.wheel_force_cutoff_hz, int(metrics.wheel_force_filter_order), axis=0
+        )
+        return np.concatenate(
+            [
+                wb_filter(np.asarray(res.carbody_acceleration[:, cv], dtype=float), fs),
+                (q0[None, :] + dq)[on],
+            ]
+        )
+
+    return vec_f
 
 
 def contact_lost_off_bridge(br: BandResponses, actions: np.ndarray | None = None) -> np.ndarray:
@@ -489,11 +542,22 @@ def _full_solve_outcome(env, profile, action) -> tuple[float, dict[str, float], 
     kw = dict(u.passage_kwargs())
     a = np.asarray(action, dtype=np.int64)
     try:
-        summary = simulate(**kw, irregularity=profile).summary()
+        summary = _reward_summary(u, simulate(**kw, irregularity=profile))
     except _solver_errors():
         summary = None
     r, terms = u.reward_from_summary(summary, a)
     return float(r), dict(terms), summary
+
+
+def _reward_summary(u, res) -> dict | None:
+    """The summary ``env.step`` scores for the solve ``res``: ``res.summary()``, joined by the standard
+    metrics for an env that has them (v1; None when the solve failed as ``env.step`` judges it)."""
+    if getattr(u, "metrics", None) is None:
+        return res.summary()
+    result, summary, _ = u._passage_outcome(res)
+    if summary is None:
+        return None
+    return {**summary, **u.passage_metrics(result)}
 
 
 def _full_solve_reward(env, profile, action) -> tuple[float, dict | None]:
@@ -518,7 +582,7 @@ def _full_solve_outcomes(
         return [_full_solve_outcome(env, p, a)[:2] for p, a in zip(profiles, acts, strict=True)]
     out = []
     for res, a in zip(results, acts, strict=True):
-        summary = None if isinstance(res, BaseException) else res.summary()
+        summary = None if isinstance(res, BaseException) else _reward_summary(u, res)
         r, terms = u.reward_from_summary(summary, a)
         out.append((float(r), dict(terms)))
     return out
@@ -629,8 +693,11 @@ def _search(env, *, max_full_solves: int = 64, batch_size: int = 8, n_threads: i
     actions = scr["actions"]
     n_a = actions.shape[0]
     template = dict(br.histories["base_summary"])
+    metrics = getattr(u, "metrics", None)
+    # v1 (standard metrics): the filtered quantities superpose as the raw ones do (linear filters)
+    scr_f = None if br.filtered is None else screen_actions(br.filtered)
 
-    def reward_of(cb, ur, lost, a, sep):
+    def reward_of(cb, ur, lost, a, sep, cbw=0.0, uf=0.0, lift=0.0):
         s = dict(template)
         s.update(
             carbody_acceleration_max=float(cb),
@@ -638,6 +705,13 @@ def _search(env, *, max_full_solves: int = 64, batch_size: int = 8, n_threads: i
             contact_lost=bool(lost),
             separation_max=float(sep),
         )
+        if metrics is not None:  # kept contact: no lift; lost: the estimate (or the bound) given
+            s.update(
+                carbody_acceleration_weighted_max=float(cbw),
+                unloading_ratio_filtered_max=float(uf),
+                wheel_lifted=bool(lift >= metrics.lift_height_min_m and lift > 0.0),
+                wheel_lift_max=float(lift),
+            )
         r, terms = u.reward_from_summary(s, a)
         return float(r), terms
 
@@ -648,6 +722,17 @@ def _search(env, *, max_full_solves: int = 64, batch_size: int = 8, n_threads: i
 
     k_h = float(tbi_env.load_model(_passage_kwargs(env)["model"]).contact.hertz_stiffness)
     lift = np.maximum(0.0, -scr["load_ratio_min"]) * float(np.mean(br.static_on)) / k_h  # (n_a,) [m]
+
+    def filtered(i):  # v1's filtered metrics of action i (kept contact: exact; lost: an estimate)
+        if scr_f is None:
+            return {}
+        uf = float(scr_f["unloading_ratio_max"][i])
+        return {
+            "cbw": float(scr_f["carbody_acceleration_max"][i]),
+            "uf": min(uf, 1.0) if lost[i] else uf,
+            "lift": float(lift[i]) if lost[i] else 0.0,
+        }
+
     lin_out = [
         reward_of(
             scr["carbody_acceleration_max"][i],
@@ -655,12 +740,15 @@ def _search(env, *, max_full_solves: int = 64, batch_size: int = 8, n_threads: i
             lost[i],
             actions[i],
             lift[i] if lost[i] else -1e-6,
+            **filtered(i),
         )
         for i in range(n_a)
     ]
     lin = np.array([r for r, _ in lin_out])
     # proven upper bound for contact-losing candidates: unloading ratio exactly 1, no car body acceleration
-    # and the smallest possible lift (0); valid for a reward that does not increase with any of the three
+    # and the smallest possible lift (0); valid for a reward that does not increase with any of the three.
+    # v1 judges the *filtered* wheel forces, which a lifting wheel need not drive to full unloading: its
+    # bound takes no unloading and no lift at all (the cost term alone)
     ub = lin.copy()
     for i in np.flatnonzero(lost):
         ub[i] = reward_of(0.0, 1.0, True, actions[i], 0.0)[0]
