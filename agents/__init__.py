@@ -3,6 +3,8 @@
 - :mod:`agents.baselines` — do-nothing, treat-everything, random, condition-based threshold.
 - :mod:`agents.grid_search` — the best threshold policy by a grid search on the train split.
 - :mod:`agents.oracle` — exhaustive search over all actions with the true irregularity.
+- :mod:`agents.full_feedback` — the reward of every action of many scenarios (the oracle's search).
+- :mod:`agents.fitted` — observation-only baselines fitted on such a dataset (no solves).
 - :mod:`agents.evaluation` — the one evaluation path (fixed scenarios, common random numbers).
 - :mod:`agents.stats` — bootstrap CIs, interquartile mean.
 - :mod:`agents.benchmark` — ``python -m agents.benchmark``: the benchmark table, CSV and plot.
@@ -20,6 +22,8 @@ __all__ = [
     "baselines",
     "benchmark",
     "evaluation",
+    "fitted",
+    "full_feedback",
     "grid_search",
     "model_files",
     "oracle",

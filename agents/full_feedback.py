@@ -251,7 +251,13 @@ def full_feedback(
     n_a = actions.shape[0]
     names = tuple(u.reward_terms)
     try:
-        s = O._search(env, max_full_solves=max_full_solves, batch_size=batch_size, n_threads=n_threads)
+        s = O._search(
+            env,
+            max_full_solves=max_full_solves,
+            batch_size=batch_size,
+            n_threads=n_threads,
+            off_bridge=True,
+        )
     except O._solver_errors() as exc:  # as oracle_search: the fallback candidates, fully solved
         s = O._fallback_core(env, n_threads=n_threads)
         s.fallback = f"{type(exc).__name__}: {exc}"

@@ -202,7 +202,9 @@ def _profile_like(p, r):
     return dataclasses.replace(p, r=np.asarray(r, dtype=float))
 
 
-def band_responses(env, *, keep_histories: bool = False, n_threads: int | None = 1) -> BandResponses:
+def band_responses(
+    env, *, keep_histories: bool = False, n_threads: int | None = 1, off_bridge: bool = False
+) -> BandResponses:
     """Linear responses of the untreated track and of every band's treatment (``2 + (K - 1) n`` solves).
 
     With ``L(r) = R(r) - R(0)`` the (linear) response to an irregularity ``r`` without the smooth-track part,
@@ -213,9 +215,11 @@ def band_responses(env, *, keep_histories: bool = False, n_threads: int | None =
     ``delta[b, 0] = 0``.
 
     ``env`` must have been reset to the scenario. ``keep_histories`` keeps every full history (for
-    :func:`superposed_summary`). The solves run in one :func:`tbi_env.simulate_batch` call on
-    ``n_threads`` threads (None: the machine's cores); the results do not depend on it. A failing solve
-    raises as the sequential loop did: the first failure (or mismatching time grid) in solve order.
+    :func:`superposed_summary`); ``off_bridge`` keeps the off-bridge contact forces (``off_base``,
+    ``off_delta``, for :func:`contact_lost_off_bridge`). The solves run in one
+    :func:`tbi_env.simulate_batch` call on ``n_threads`` threads (None: the machine's cores); the results
+    do not depend on it. A failing solve raises as the sequential loop did: the first failure (or
+    mismatching time grid) in solve order.
     """
     u = env.unwrapped
     kw = _passage_kwargs(env)
@@ -273,9 +277,9 @@ def band_responses(env, *, keep_histories: bool = False, n_threads: int | None =
         vf0 = vec_f(res0)
         base_f = vec_f(res_r)
         delta_f = np.zeros((nb, k, base_f.size))
-    f0_off = off(res0)
-    off_base = off(res_r)
-    off_delta = np.zeros((nb, k, off_base.size))
+    f0_off = off(res0) if off_bridge else None
+    off_base = off(res_r) if off_bridge else None
+    off_delta = np.zeros((nb, k, off_base.size)) if off_bridge else None
     n_solves = 2
     if keep_histories:
         for b in range(nb):
@@ -287,7 +291,8 @@ def band_responses(env, *, keep_histories: bool = False, n_threads: int | None =
         delta[b, m] = vec(res) - v0
         if vec_f is not None:
             delta_f[b, m] = vec_f(res) - vf0
-        off_delta[b, m] = off(res) - f0_off
+        if off_bridge:
+            off_delta[b, m] = off(res) - f0_off
         if keep_histories:
             h = hist(res)
             hists[(b, m)] = {k: h[k] - h0[k] for k in _HIST_KEYS}
@@ -354,7 +359,7 @@ def contact_lost_off_bridge(br: BandResponses, actions: np.ndarray | None = None
         actions = all_actions(nb, k)
     actions = np.asarray(actions, dtype=np.int64)
     if br.off_base is None or br.off_delta is None:
-        raise ValueError("contact_lost_off_bridge needs BandResponses from band_responses (off_base)")
+        raise ValueError("contact_lost_off_bridge needs band_responses(..., off_bridge=True)")
     if br.off_base.size == 0:
         return np.zeros(actions.shape[0], dtype=bool)
     # one dummy car body entry (always 0) and the off-bridge forces as "contact entries" with P0 = 1 N
@@ -682,13 +687,21 @@ def _check_search_args(max_full_solves, batch_size) -> int:
     return int(batch_size)
 
 
-def _search(env, *, max_full_solves: int = 64, batch_size: int = 8, n_threads: int | None = 1) -> _Search:
+def _search(
+    env,
+    *,
+    max_full_solves: int = 64,
+    batch_size: int = 8,
+    n_threads: int | None = 1,
+    off_bridge: bool = False,
+) -> _Search:
     """The oracle's search of the env's current scenario/passage (see :func:`oracle_search`): linear
     screening of every action, the bounds, :func:`select_best`'s full solves and the verification solve of
-    the chosen action. Raises like the linear solves when they fail (the caller falls back)."""
+    the chosen action. Raises like the linear solves when they fail (the caller falls back). ``off_bridge``
+    keeps the off-bridge contact forces in ``responses`` (the search does not use them)."""
     batch_size = _check_search_args(max_full_solves, batch_size)
     u = env.unwrapped
-    br = band_responses(env, n_threads=n_threads)
+    br = band_responses(env, n_threads=n_threads, off_bridge=off_bridge)
     scr = screen_actions(br)
     actions = scr["actions"]
     n_a = actions.shape[0]
