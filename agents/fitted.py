@@ -10,19 +10,26 @@ is a contextual bandit with full feedback, and several policies can be fitted on
   cross-validation) and the argmax over the candidates (:class:`RewardModelPolicy`);
 - :func:`tune_threshold` — the :class:`~agents.baselines.ThresholdPolicy` family (a limit and a method
   per band, a speed exponent) tuned by coordinate ascent on the dataset's rewards;
-- :func:`reduced_action_set` — the actions that are best (within ``tol``) in at least one scenario: the
-  dominated actions removed (train on them with :class:`tbi_env.envs.wrappers.DiscreteActions`);
+- :func:`reduced_action_set` — the actions that are best (within ``tol``) in at least one scenario (among
+  the known rewards, in :func:`fit_all`): the dominated actions removed (train on them with
+  :class:`tbi_env.envs.wrappers.DiscreteActions`);
 - :func:`observation_limited_reference` — the K-fold **out-of-fold** mean reward of each fitted policy and
   of the best of them, beside the in-dataset oracle mean: a second, attainable anchor.
 
 Which reward is used
 --------------------
-The table is the dataset's ``rewards``: the full nonlinear solve where ``full_solved``, the superposed
-reward where ``exact`` (exact up to rounding), and elsewhere the oracle's *estimate* (contact lost:
-unloading ratio 1 and an estimated lift; see :mod:`agents.full_feedback`). So known rewards are preferred
-and the linear estimate fills the rest; every report states the fraction of looked-up entries that were
-known (``known_fraction``). Scenarios whose linear screening failed (``fallback``) or that hold a
-non-finite reward are left out (``n_scenarios_used`` in the report).
+:func:`reward_table`: the known reward where there is one (the full nonlinear solve where
+``full_solved``, the superposed reward where ``exact``), and elsewhere the oracle's linear *estimate*
+(contact lost: unloading ratio 1 and an estimated lift; see :mod:`agents.full_feedback`), **capped at the
+scenario's best known reward** (``unknown="cap"``, the default). The cap matters: in scenarios where the
+oracle's search stopped at its cap of full solves (``proven`` False) the estimates of the unsolved
+contact-losing actions are often far above any known reward (on 30 train scenarios of the small model: in 8
+of them), and a policy fitted on the raw estimates (``unknown="estimate"``) picks them and "beats" the
+oracle on paper. Capped, no entry is above the best known reward of its scenario, so no fitted policy's
+table mean exceeds the in-dataset oracle mean; the estimates stay optimistic, so the fitted means are
+still upper estimates. Every report states the fraction of looked-up entries that were known
+(``known_fraction``). Scenarios whose linear screening failed (``fallback``) or that hold a non-finite
+reward are left out (``n_scenarios_used`` in the report).
 
 The observation-limited reference
 ---------------------------------
@@ -74,6 +81,7 @@ __all__ = [
     "policy_from_json",
     "policy_to_json",
     "reduced_action_set",
+    "reward_table",
     "save_policy",
     "tune_threshold",
 ]
@@ -95,6 +103,25 @@ def _table(rewards) -> np.ndarray:
     if not np.all(np.isfinite(r)):
         raise ValueError("rewards must be finite (drop fallback scenarios first: usable_rows)")
     return r
+
+
+UNKNOWN_RULES = ("cap", "estimate")
+"""How :func:`reward_table` fills the entries that are neither exact nor fully solved."""
+
+
+def reward_table(ds, *, unknown: str = "cap") -> np.ndarray:
+    """(n_s, n_a) rewards of a dataset for fitting: the known reward where there is one, else the estimate,
+    capped at the scenario's best known reward (``unknown="cap"``) or not (``"estimate"``); see the module
+    docstring. Rows with a fallback or a non-finite reward come out as they are (:func:`usable_rows`)."""
+    if unknown not in UNKNOWN_RULES:
+        raise ValueError(f"unknown must be one of {UNKNOWN_RULES}, got {unknown!r}")
+    r = np.asarray(ds.rewards, dtype=float).copy()
+    if unknown == "estimate":
+        return r
+    known = np.asarray(ds.known, dtype=bool)
+    with np.errstate(invalid="ignore"):
+        best = np.where(known, r, -np.inf).max(axis=1, keepdims=True)
+        return np.where(known, r, np.minimum(r, best))
 
 
 def usable_rows(ds) -> np.ndarray:
@@ -127,7 +154,9 @@ def best_constant_action(rewards) -> tuple[int, np.ndarray]:
     return int(np.argmax(mean)), mean
 
 
-def reduced_action_set(rewards, *, tol: float = 0.0, always: Sequence[int] = (0,)) -> np.ndarray:
+def reduced_action_set(
+    rewards, *, tol: float = 0.0, always: Sequence[int] = (0,), eligible=None
+) -> np.ndarray:
     """Indices (sorted) of the actions within ``tol`` of the best in at least one scenario, plus ``always``
     (default: row 0, the all-leave action): the dominated actions removed.
 
@@ -139,12 +168,19 @@ def reduced_action_set(rewards, *, tol: float = 0.0, always: Sequence[int] = (0,
         Tolerance [-], >= 0 (0: only the best of each scenario, ties included).
     always : sequence of int
         Rows kept in any case.
+    eligible : array_like, optional
+        (n_s, n_a) bool: only these entries count (the best is the best eligible one; a scenario without
+        one counts for nothing); :func:`fit_all` passes the known ones.
     """
     r = _table(rewards)
     if not (isinstance(tol, (int, float)) and math.isfinite(tol) and tol >= 0):
         raise ValueError(f"tol must be a finite number >= 0, got {tol!r}")
-    best = r.max(axis=1, keepdims=True)
-    keep = np.any(r >= best - float(tol), axis=0)
+    ok = np.ones(r.shape, dtype=bool) if eligible is None else np.asarray(eligible, dtype=bool)
+    if ok.shape != r.shape:
+        raise ValueError(f"eligible must have the shape of rewards {r.shape}, got {ok.shape}")
+    masked = np.where(ok, r, -np.inf)
+    best = masked.max(axis=1, keepdims=True)
+    keep = np.any(ok & (masked >= best - float(tol)), axis=0)
     for i in always:
         if not 0 <= int(i) < r.shape[1]:
             raise ValueError(f"always: row {i} outside 0..{r.shape[1] - 1}")
@@ -335,12 +371,15 @@ def fit_ridge(X, Y, *, lambdas: Sequence[float] = DEFAULT_LAMBDAS, n_folds: int 
     }
 
 
-def _candidates(rewards: np.ndarray, max_candidates: int) -> np.ndarray:
+def _candidates(rewards: np.ndarray, max_candidates: int, known=None) -> np.ndarray:
     """The reward model's candidates: the best action of each scenario, by how often it is best (then by
     mean reward), at most ``max_candidates``, the best constant action always among them."""
     if isinstance(max_candidates, bool) or not isinstance(max_candidates, int) or max_candidates < 1:
         raise ValueError(f"max_candidates must be an integer >= 1, got {max_candidates!r}")
-    best = np.argmax(rewards, axis=1)
+    # the best known action of each scenario (every entry counts without ``known``)
+    masked = rewards if known is None else np.where(np.asarray(known, dtype=bool), rewards, -np.inf)
+    ok = np.isfinite(masked.max(axis=1))
+    best = np.argmax(masked[ok], axis=1)
     wins = np.bincount(best, minlength=rewards.shape[1])
     mean = rewards.mean(axis=0)
     won = np.flatnonzero(wins > 0)
@@ -364,6 +403,7 @@ def fit_reward_model(
     n_folds: int = 5,
     seed: int = 0,
     name: str = "ridge-greedy",
+    known=None,
 ) -> RewardModelPolicy:
     """Regression-greedy policy: a ridge model of each candidate's reward, the argmax over candidates.
 
@@ -377,8 +417,9 @@ def fit_reward_model(
     actions : array_like
         (n_a, n_bands) the actions of the table's columns.
     candidates : sequence of int, optional
-        Columns to choose from; default: the actions that are best in at least one scenario, the most
-        frequently best first, at most ``max_candidates``, plus the best constant action.
+        Columns to choose from; default: the actions that are best in at least one scenario (best among the
+        ``known`` entries when given), the most frequently best first, at most ``max_candidates``, plus the
+        best constant action.
     lambdas, n_folds, seed
         As :func:`fit_ridge` (one penalty for all candidates).
     """
@@ -390,7 +431,10 @@ def fit_reward_model(
             f"obs {o.shape} and actions {acts.shape} do not fit rewards {r.shape} and the layout "
             f"({layout.n_obs} observations, {layout.n_bands} bands)"
         )
-    cand = _candidates(r, max_candidates) if candidates is None else np.asarray(candidates, dtype=np.int64)
+    if candidates is None:
+        cand = _candidates(r, max_candidates, known)
+    else:
+        cand = np.asarray(candidates, dtype=np.int64)
     if cand.ndim != 1 or cand.size < 1 or cand.min() < 0 or cand.max() >= r.shape[1]:
         raise ValueError(f"candidates must be column indices in 0..{r.shape[1] - 1}")
     fit = fit_ridge(observation_features(o), r[:, cand], lambdas=lambdas, n_folds=n_folds, seed=seed)
@@ -510,17 +554,17 @@ def tune_threshold(
 # --------------------------------------------------------------------------------------------------
 # Everything on a dataset
 # --------------------------------------------------------------------------------------------------
-Fitter = Callable[[np.ndarray, np.ndarray], Policy]
+Fitter = Callable[..., Policy]  # fitter(obs, rewards, known) -> Policy
 
 
 def _fitters(layout: ObservationLayout, actions: np.ndarray, *, seed: int = 0, **kw) -> dict[str, Fitter]:
-    def const(o, r):
+    def const(o, r, known=None):
         return ConstantActionPolicy(layout, actions[best_constant_action(r)[0]])
 
-    def ridge(o, r):  # the penalty by 5-fold cross-validation (fewer folds on fewer than 5 scenarios)
-        return fit_reward_model(layout, o, r, actions, seed=seed, n_folds=min(5, len(o)), **kw)
+    def ridge(o, r, known=None):  # the penalty by 5-fold cross-validation (fewer folds on fewer scenarios)
+        return fit_reward_model(layout, o, r, actions, seed=seed, n_folds=min(5, len(o)), known=known, **kw)
 
-    def thr(o, r):
+    def thr(o, r, known=None):
         return tune_threshold(layout, o, r)
 
     return {"best-constant": const, "ridge-greedy": ridge, "threshold-fitted": thr}
@@ -554,7 +598,7 @@ def observation_limited_reference(
     for f in folds:
         tr = np.setdiff1d(np.arange(r.shape[0]), f)
         for name, fit in fits.items():
-            pol = fit(o[tr], r[tr])
+            pol = fit(o[tr], r[tr], None if known is None else np.asarray(known)[tr])
             rows = _action_rows(pol, o[f], layout.n_choices)
             got[name][f] = r[f, rows]
             if known is not None:
@@ -568,8 +612,12 @@ def observation_limited_reference(
     return out
 
 
-def fit_all(ds, layout: ObservationLayout, *, n_folds: int = 5, seed: int = 0, tol: float = 0.0):
+def fit_all(
+    ds, layout: ObservationLayout, *, n_folds: int = 5, seed: int = 0, tol: float = 0.0, unknown: str = "cap"
+):
     """Fit every baseline on a dataset; returns ``(policies, report)``.
+
+    The table is :func:`reward_table` with ``unknown`` (default ``"cap"``).
 
     ``policies``: ``best-constant``, ``ridge-greedy``, ``threshold-fitted`` fitted on all usable
     scenarios. ``report``: their in-sample mean table rewards, the do-nothing mean, the in-dataset oracle
@@ -579,11 +627,11 @@ def fit_all(ds, layout: ObservationLayout, *, n_folds: int = 5, seed: int = 0, t
     rows = usable_rows(ds)
     if rows.size < max(2, n_folds):
         raise ValueError(f"the dataset has {rows.size} usable scenarios; need at least {max(2, n_folds)}")
-    r = np.asarray(ds.rewards, dtype=float)[rows]
+    r = reward_table(ds, unknown=unknown)[rows]
     o = np.asarray(ds.obs)[rows]
     known = np.asarray(ds.known)[rows]
     acts = np.asarray(ds.actions, dtype=np.int64)
-    pols = {name: fit(o, r) for name, fit in _fitters(layout, acts, seed=seed).items()}
+    pols = {name: fit(o, r, known) for name, fit in _fitters(layout, acts, seed=seed).items()}
     in_sample, known_in = {}, {}
     for name, pol in pols.items():
         a = _action_rows(pol, o, layout.n_choices)
@@ -591,12 +639,13 @@ def fit_all(ds, layout: ObservationLayout, *, n_folds: int = 5, seed: int = 0, t
         known_in[name] = float(_lookup(known, a).mean())
     leave = int(np.flatnonzero(~acts.any(axis=1))[0])
     oracle_known = np.where(known, r, -np.inf).max(axis=1)
-    reduced = reduced_action_set(r, tol=tol, always=(leave,))
+    reduced = reduced_action_set(r, tol=tol, always=(leave,), eligible=known)
     report = {
         "dataset_sha256": ds.meta.get("sha256"),
         "split": ds.split,
         "n_scenarios_used": int(rows.size),
         "n_scenarios_left_out": int(ds.n_scenarios - rows.size),
+        "unknown_rewards": unknown,
         "known_fraction_table": float(known.mean()),
         "in_sample_mean": in_sample,
         "in_sample_known_fraction": known_in,
@@ -755,6 +804,13 @@ def main(argv=None) -> int:
     ap.add_argument("--folds", type=int, default=5, help="folds of the cross-validation (>= 2)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the fold assignment")
     ap.add_argument("--tol", type=float, default=0.0, help="tolerance of the reduced action set [-]")
+    ap.add_argument(
+        "--unknown",
+        choices=UNKNOWN_RULES,
+        default="cap",
+        help="rewards neither exact nor solved: the estimate capped at the scenario's best known reward "
+        "(default) or the raw estimate",
+    )
     args = ap.parse_args(argv)
     try:
         if args.folds < 2:
@@ -769,7 +825,9 @@ def main(argv=None) -> int:
             layout = ObservationLayout.from_env(env)
         finally:
             env.close()
-        pols, report = fit_all(ds, layout, n_folds=args.folds, seed=args.seed, tol=args.tol)
+        pols, report = fit_all(
+            ds, layout, n_folds=args.folds, seed=args.seed, tol=args.tol, unknown=args.unknown
+        )
         src = {k: ds.meta.get(k) for k in ("sha256", "file", "split", "scenarios", "env_kwargs")}
         args.out.mkdir(parents=True, exist_ok=True)
         for name, pol in pols.items():

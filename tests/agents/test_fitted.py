@@ -43,6 +43,22 @@ def test_reduced_action_set__brute_force():
         FT.reduced_action_set(r, tol=-1.0)
 
 
+def test_reward_table__unknown_entries_capped_at_the_best_known():
+    from types import SimpleNamespace
+
+    r = np.array([[-1.0, -2.0, 0.5, -3.0], [-1.0, -0.5, -4.0, 0.0]])
+    exact = np.array([[True, True, False, False], [False, True, True, False]])
+    solved = np.array([[False, False, False, False], [False, False, False, True]])
+    ds = SimpleNamespace(rewards=r, known=exact | solved)
+    capped = FT.reward_table(ds)
+    assert capped.tolist() == [[-1.0, -2.0, -1.0, -3.0], [-1.0, -0.5, -4.0, 0.0]]
+    assert np.array_equal(FT.reward_table(ds, unknown="estimate"), r)
+    with pytest.raises(ValueError, match="unknown must be"):
+        FT.reward_table(ds, unknown="zero")
+    # the reduced set among the eligible (known) entries only
+    assert FT.reduced_action_set(r, always=(), eligible=exact | solved).tolist() == [0, 3]
+
+
 def test_fit_ridge__recovers_a_planted_linear_reward():
     rng = np.random.default_rng(3)
     X = rng.normal(size=(400, 6)) * [1.0, 2.0, 0.5, 3.0, 1.0, 0.1]
@@ -162,7 +178,9 @@ def test_fit_all_and_cli_on_a_real_dataset(tmp_path, two_band_env_kwargs, capsys
     for name in ("best-constant", "ridge-greedy", "threshold-fitted"):
         pol = FT.load_policy(tmp_path / "fit" / f"{name}.json")
         rows = action_index(pol.predict(ds.obs)[0], 3)
-        assert report["in_sample_mean"][name] == pytest.approx(ds.rewards[np.arange(6), rows].mean())
+        table = FT.reward_table(ds)
+        assert report["in_sample_mean"][name] == pytest.approx(table[np.arange(6), rows].mean())
+        assert report["in_sample_mean"][name] <= report["oracle_mean_best_known"] + 1e-12
     assert 0 in report["reduced_action_set"]["indices"]
     assert "out-of-fold" in capsys.readouterr().out
     assert FT.main([str(p), "--out", str(tmp_path / "fit"), "--folds", "1"]) == 2
