@@ -224,3 +224,25 @@ def test_cli__writes_the_dataset(tmp_path, two_band_env_kwargs, capsys):
     assert ds.scenarios.tolist() == [0, 3]
     assert ds.meta["command"].startswith("python -m agents.full_feedback --scenarios 0,3")
     assert "2 train scenarios x 9 actions" in capsys.readouterr().out
+
+
+def test_full_feedback__fallback_when_a_linear_solve_fails(env, monkeypatch):
+    from agents import oracle as O
+
+    def failing(*a, **kw):
+        raise FloatingPointError("linear solve failed")
+
+    monkeypatch.setattr(O, "_search", failing)
+    fb = F.scenario_feedback(env, SPLIT, 1)
+    assert fb.fallback == "FloatingPointError: linear solve failed" and not fb.proven
+    # do-nothing and the four single-band treatments, fully solved; nothing else known
+    solved = sorted(F.action_index(fb.actions[fb.full_solved], 3).tolist())
+    assert solved == sorted(F.action_index([[0, 0], [1, 0], [2, 0], [0, 1], [0, 2]], 3).tolist())
+    assert np.all(np.isnan(fb.rewards[~fb.full_solved])) and np.all(np.isinf(fb.upper_bound[~fb.full_solved]))
+    assert not fb.exact.any()
+    env.reset(options={"scenario": 1, "split": SPLIT})
+    res = oracle_search(env)
+    assert tuple(fb.best_action.tolist()) == res.action and fb.best_reward == res.reward
+    for i in np.flatnonzero(fb.full_solved):
+        ((r, _),) = _step_all(env, 1, [fb.actions[i]])
+        assert fb.rewards[i] == r
