@@ -85,6 +85,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--oracle-scenarios", default=None, help="the oracle's scenarios (a subset of --scenarios)"
     )
+    p.add_argument(
+        "--fitted",
+        action="append",
+        default=[],
+        metavar="POLICY.json",
+        help="a fitted baseline (agents.fitted) benchmarked beside the built-in ones and counted among the "
+        "baselines of paired-vs-best (repeatable)",
+    )
     p.add_argument("--n-workers", type=int, default=2, help="benchmark worker processes")
     p.add_argument("--no-reference", action="store_true", help="evaluate the baselines live")
     p.add_argument(
@@ -262,6 +270,7 @@ def run_from_args(args, *, train_main=None, run_benchmark=None, log=None) -> int
     summary = run_benchmark(
         policies=baselines,
         ppo=[str(m) for m in models],
+        fitted=[str(f) for f in args.fitted],
         scenarios=scen,
         oracle_scenarios=oscen,
         env_kwargs=args.env_kwargs,
@@ -279,7 +288,7 @@ def run_from_args(args, *, train_main=None, run_benchmark=None, log=None) -> int
         records,
         limits=summary["meta"]["limits"],
         groups={"ppo": names},
-        baselines=baselines,
+        baselines=baselines + list(summary["meta"].get("fitted", [])),
         run_dirs=[m.parent for m in models],
         out=out,
         anchors=args.curve_anchors,

@@ -337,6 +337,38 @@ def test_seed_study_end_to_end_with_fakes(tmp_path, capsys):
     assert calls == []
 
 
+def test_seed_study_counts_fitted_policies_among_the_baselines(tmp_path):
+    """--fitted goes to the benchmark; the fitted policy competes for the best baseline of paired-vs-best."""
+    from agents import seed_study as S
+    from agents.evaluation import write_csv
+
+    def fake_train(argv):
+        out = tmp_path / "study" / argv[argv.index("--seed") + 1]
+        _fake_run(out, seed=0, timesteps=[2, 4], returns=[[-4.0], [-2.0]], episode_ends_s=[[1, 3], [2, 4]])
+        (out / "final_model.zip").write_bytes(b"not a model")
+        return 0
+
+    seen = {}
+
+    def fake_benchmark(*, policies, ppo, out, fitted, **kw):
+        seen["fitted"] = fitted
+        r = recs("do-nothing", [0.0, -10.0, -2.0, -4.0]) + recs("threshold", [-1.0, -6.0, -1.0, -4.0])
+        r += recs("fitted:threshold-fitted", [-0.5, -3.0, -1.0, -2.0])
+        r += recs(f"ppo:{Path(ppo[0]).parent.name}/final_model", [0.0, -8.0, -1.0, -3.0])
+        write_csv(r, Path(out) / "episodes.csv")
+        return {"meta": {"limits": LIMITS, "fitted": ["fitted:threshold-fitted"]}}
+
+    argv = [
+        "--seeds", "0", "--out", str(tmp_path / "study"), "--scenarios", "0-3", "--baselines",
+        "do-nothing,threshold", "--fitted", str(tmp_path / "f.json"), "--n-resamples", "200", "--no-plot",
+    ]  # fmt: skip
+    args = S.build_parser().parse_args(argv)
+    assert S.run_from_args(args, train_main=fake_train, run_benchmark=fake_benchmark, log=lambda m: None) == 0
+    assert seen["fitted"] == [str(tmp_path / "f.json")]
+    rep = json.loads((tmp_path / "study" / "protocol.json").read_text())
+    assert rep["paired_vs_best"]["best_baseline"] == "fitted:threshold-fitted"
+
+
 def test_seed_study_refuses_bad_arguments(tmp_path, capsys):
     from agents import seed_study as S
 
