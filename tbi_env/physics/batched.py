@@ -80,7 +80,8 @@ bit, whichever is chosen):
   :data:`MIN_LANES` passages on the single-passage kernel), the groups spread over the threads;
 - ``"single"``: every passage on the single-passage kernel, the passages spread over the threads;
 - ``"auto"`` (the default): ``"lanes"`` where every thread gets at least one full group
-  (``len(lanes) >= LANES * n_threads``), ``"single"`` otherwise. Measured with ``bench/batch.py``: a lane
+  (``len(lanes) >= LANES * n_threads``), ``"single"`` otherwise (and always for a model whose integrator
+  is not Newmark: the lane kernel runs Newmark only). Measured with ``bench/batch.py``: a lane
   group runs its passages at 0.7-1.2x the single-passage kernel's per-core rate when full, and a group
   of fewer passages costs nearly what a full one does, so a small batch is fastest as single passages
   on all threads (one lane group of 4 passages on one thread left the other core idle)."""
@@ -474,6 +475,8 @@ def run_batch(
     # results do not depend on the grouping) and put them back in input order at the end.
     # Single passages go longest first (the threads then finish together).
     plan = plan_grouping(len(lanes), nt, grouping)
+    if grouping == "auto" and asm.integrator != "newmark":
+        plan = "single"  # the lane kernel runs Newmark only ("lanes" asked for explicitly raises)
     order = sorted(range(len(lanes)), key=lambda k: (lanes[k].n_steps, k), reverse=plan == "single")
     groups = _groups([lanes[k] for k in order], plan)
 

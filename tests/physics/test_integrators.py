@@ -323,4 +323,8 @@ def test_batch__generalized_alpha_runs_on_the_single_kernel_bit_for_bit():
     x0w, n = api.passage_geometry(m, 80.0, 0.002)
     lanes = [LaneInput(speed=80.0, x0w=x0w, n_steps=n, r=np.zeros((n + 1, len(x0w))), contact_loss=True)] * 3
     with pytest.raises(ValueError, match="the batched lane kernel runs 'newmark' only"):
-        run_batch(asm, lanes, n_threads=1)
+        run_batch(asm, lanes, n_threads=1, grouping="lanes")
+    # "auto" runs them on the single-passage kernel, whatever their number
+    one = solver.run_passage(asm, speed=80.0, x0w=x0w, n_steps=n, r=lanes[0].r, contact_loss=True)
+    for out in run_batch(asm, lanes * 3, n_threads=1):
+        assert np.array_equal(out.contact_force, one.contact_force)
