@@ -40,7 +40,7 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 from agents.evaluation import ENV_ID
-from agents.vec_env import _EpisodeRecorder
+from agents.vec_env import _EpisodeRecorder, record_sb3_step
 
 __all__ = ["RAY_INSTALL_HINT", "RayVecEnv", "block_bounds", "connect_ray", "import_ray"]
 
@@ -397,23 +397,17 @@ class RayVecEnv(VecEnv):
         refs, self._pending = self._pending, None
         i = 0
         for block in self._get(refs):
-            for obs, reward, terminated, truncated, info, reset in block:
-                self.buf_rews[i] = reward
-                done = bool(terminated or truncated)
-                self.buf_dones[i] = done
-                if self._recorders is not None:
-                    self._recorders[i].on_step(reward, done, info)
-                info["TimeLimit.truncated"] = bool(truncated and not terminated)
-                if done:
-                    info["terminal_observation"] = obs
-                    if self._recorders is not None:
-                        self._recorders[i].on_reset()
-                    obs, self.reset_infos[i] = reset
-                self.buf_infos[i] = info
-                self.buf_obs[i] = obs
+            for *result, reset in block:
+                record_sb3_step(self, i, tuple(result), lambda i=i, reset=reset: self._actor_reset(i, reset))
                 i += 1
         obs_out, rews, dones = np.copy(self.buf_obs), np.copy(self.buf_rews), np.copy(self.buf_dones)
         return obs_out, rews, dones, deepcopy(self.buf_infos)
+
+    def _actor_reset(self, i: int, reset: tuple) -> tuple:
+        """The auto-reset ``(obs, info)`` env ``i``'s actor already made, told to its recorder."""
+        if self._recorders is not None:
+            self._recorders[i].on_reset()
+        return reset
 
     # --------------------------------------------------------------------------------- the rest
     def close(self) -> None:

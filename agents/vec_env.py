@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from copy import deepcopy
 from pathlib import Path
 from typing import Any
@@ -100,6 +100,26 @@ class _EpisodeRecorder:
     def close(self) -> None:
         if self.results_writer is not None:
             self.results_writer.close()
+
+
+def record_sb3_step(venv, i: int, result: tuple, reset: Callable[[], tuple]) -> None:
+    """SB3's bookkeeping of env ``i``'s step ``result = (obs, reward, terminated, truncated, info)`` in
+    ``venv``'s buffers (``buf_rews``, ``buf_dones``, ``buf_infos``, ``buf_obs``, ``reset_infos``, the
+    Monitor-like ``_recorders``): ``info["TimeLimit.truncated"]`` and, when the episode ended,
+    ``info["terminal_observation"]`` and the auto-reset, whose ``(obs, info)`` ``reset()`` gives (it also
+    tells the recorder). Shared by :class:`NativeVecEnv` and :class:`agents.ray_vec_env.RayVecEnv`."""
+    obs, reward, terminated, truncated, info = result
+    venv.buf_rews[i] = reward
+    done = bool(terminated or truncated)
+    venv.buf_dones[i] = done
+    if venv._recorders is not None:
+        venv._recorders[i].on_step(reward, done, info)
+    info["TimeLimit.truncated"] = bool(truncated and not terminated)
+    if done:
+        info["terminal_observation"] = obs
+        obs, venv.reset_infos[i] = reset()
+    venv.buf_infos[i] = info
+    venv.buf_obs[i] = obs
 
 
 class NativeVecEnv(VecEnv):
@@ -214,18 +234,7 @@ class NativeVecEnv(VecEnv):
 
     def _after_step(self, i: int, result: tuple) -> None:
         """Record env ``i``'s step, reset it if it is done (SB3's auto-reset)."""
-        obs, reward, terminated, truncated, info = result
-        self.buf_rews[i] = reward
-        done = bool(terminated or truncated)
-        self.buf_dones[i] = done
-        if self._recorders is not None:
-            self._recorders[i].on_step(reward, done, info)
-        info["TimeLimit.truncated"] = bool(truncated and not terminated)
-        if done:
-            info["terminal_observation"] = obs
-            obs, self.reset_infos[i] = self._reset_env(i)
-        self.buf_infos[i] = info
-        self.buf_obs[i] = obs
+        record_sb3_step(self, i, result, lambda: self._reset_env(i))
 
     # ------------------------------------------------------------------------------ the rest
     def close(self) -> None:
