@@ -79,7 +79,7 @@ def simulate_batch(
     >>> bool(np.array_equal(runs[1].contact_force, one.contact_force))
     True
     """
-    from tbi_env.physics import solver
+    from tbi_env.physics import batched, solver
     from tbi_env.physics.api import finish_passage, prepare_passage
     from tbi_env.physics.backends import backend_for_method
     from tbi_env.physics.batched import LaneInput, check_grouping, check_threads
@@ -134,10 +134,7 @@ def simulate_batch(
     out: list[PassageResult | DivergenceError | None] = [None] * len(inputs)
     for (model, dt, rec), idx in groups.items():
         asm = solver.assembled(model, dt)
-        if hasattr(backend, "run_batch") and asm.integrator != "newmark":
-            # the lane kernel runs Newmark only: generalised-α passages run on the single-passage kernel
-            raw = _run_singles(asm, [inputs[i] for i in idx], n_threads)
-        elif hasattr(backend, "run_batch"):
+        if hasattr(backend, "run_batch"):
             lanes = [
                 LaneInput(
                     speed=inputs[i].speed,
@@ -148,7 +145,10 @@ def simulate_batch(
                 )
                 for i in idx
             ]
-            if method == "batched":
+            if asm.integrator != "newmark":
+                # the lane kernel runs Newmark only: generalised-α passages run on the single-passage kernel
+                raw = batched.run_batch(asm, lanes, record_every=rec, n_threads=n_threads, grouping="single")
+            elif method == "batched":
                 raw = backend.run_batch(asm, lanes, record_every=rec, n_threads=n_threads, grouping=grouping)
             else:  # a registered backend with its own run_batch (its own grouping, if any)
                 raw = backend.run_batch(asm, lanes, record_every=rec, n_threads=n_threads)
@@ -162,35 +162,10 @@ def simulate_batch(
         for i, r in zip(idx, raw, strict=True):
             out[i] = r if isinstance(r, DivergenceError) else finish_passage(inputs[i], r, asm)
     if errors == "raise":
-        for r in out:
-            if isinstance(r, DivergenceError):
-                raise r
+        for res in out:
+            if isinstance(res, DivergenceError):
+                raise res
     return out  # type: ignore[return-value]
-
-
-def _run_singles(asm, inputs: list, n_threads: int) -> list:
-    """Each passage on the single-passage kernel (:func:`~tbi_env.physics.solver.run_passage`), spread
-    over up to ``n_threads`` threads (the kernel releases the GIL; the results do not depend on it)."""
-    from concurrent.futures import ThreadPoolExecutor
-
-    from tbi_env.physics.kernel import _slp_vectorize
-    from tbi_env.physics.solver import run_passage
-
-    def one(inp):
-        try:
-            return run_passage(asm, **inp.backend_kwargs())
-        except DivergenceError as exc:
-            return exc
-
-    with _slp_vectorize():  # process-global compiler state: held by this thread for the whole batch
-        if not inputs:
-            return []
-        first = one(inputs[0])  # compiles the kernel (or loads it from numba's cache) alone
-        nt = min(n_threads, len(inputs) - 1)
-        if nt <= 1:
-            return [first] + [one(inp) for inp in inputs[1:]]
-        with ThreadPoolExecutor(max_workers=nt, thread_name_prefix="tbi-batch") as ex:
-            return [first, *ex.map(one, inputs[1:])]
 
 
 class PassagePool:
