@@ -524,6 +524,12 @@ def generate_dataset(
             shutil.rmtree(parts)
     parts.mkdir(parents=True, exist_ok=True)
     (parts / "fingerprint.json").write_text(json.dumps({"fingerprint": fp, "settings": settings}))
+    cmd = command if command is not None else " ".join(["python -m agents.full_feedback", *sys.argv[1:]])
+    runs_file = parts / "runs.jsonl"  # one line per invocation that computed scenarios (resumed runs too)
+    earlier = []
+    if done and runs_file.is_file():
+        earlier = [json.loads(x) for x in runs_file.read_text().splitlines() if x.strip()]
+    n_resumed = len(done)
     if log is not None and done:
         log(f"full feedback: resuming, {len(done)} of {len(ks)} scenarios already done")
 
@@ -546,9 +552,11 @@ def generate_dataset(
             from tqdm.auto import tqdm
 
             bar = tqdm(total=len(ks), initial=len(ks) - len(todo), desc="full feedback", unit="scenario")
+        n_new = 0
         try:
             for tid, res in ex.map(_feedback_task, todo):
                 keep(int(tid.rsplit("|", 1)[1]), res)
+                n_new += 1
                 if bar is not None:
                     bar.update(1)
         finally:
@@ -556,6 +564,17 @@ def generate_dataset(
                 bar.close()
             if own:
                 ex.close()
+            if n_new:  # what this invocation computed, kept for the sidecar of a later, resumed one
+                line = {
+                    "command": cmd,
+                    "n_scenarios_computed": n_new,
+                    "wall_time_s": time.perf_counter() - t0,
+                }
+                with runs_file.open("a") as fh:
+                    fh.write(json.dumps(line) + "\n")
+    runs = earlier + [
+        {"command": cmd, "n_scenarios_computed": len(ks) - n_resumed, "wall_time_s": time.perf_counter() - t0}
+    ]
     arrays: dict[str, np.ndarray] = {}
     for name in ARRAYS:
         if name == "actions":
@@ -575,9 +594,7 @@ def generate_dataset(
         "format": "tbi-env full-feedback dataset",
         **settings,
         "tbi_env_version": tbi_env.__version__,
-        "command": command
-        if command is not None
-        else " ".join(["python -m agents.full_feedback", *sys.argv[1:]]),
+        "command": cmd,
         "file": out.name,
         "sha256": _sha256(out),
         "scenarios": ranges_text(ks),
@@ -596,6 +613,9 @@ def generate_dataset(
             "best_reward_mean": float(arrays["best_reward"].mean()),
         },
         "wall_time_s": round(time.perf_counter() - t0, 1),
+        # every invocation that computed scenarios of this file (a resumed run lists the interrupted ones)
+        "runs": [{**r, "wall_time_s": round(float(r["wall_time_s"]), 1)} for r in runs],
+        "wall_time_s_all_runs": round(sum(float(r["wall_time_s"]) for r in runs), 1),
     }
     from agents.model_files import atomic_write_text
 

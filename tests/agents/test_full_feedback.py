@@ -161,7 +161,9 @@ def test_generate_dataset__resumes_an_interrupted_run(tmp_path, two_band_env_kwa
 
     monkeypatch.setattr(F, "_feedback_task", failing)
     with pytest.raises(KeyboardInterrupt):
-        F.generate_dataset([0, 1], out=tmp_path / "r.npz", env_kwargs=two_band_env_kwargs, n_workers=1)
+        F.generate_dataset(
+            [0, 1], out=tmp_path / "r.npz", env_kwargs=two_band_env_kwargs, n_workers=1, command="first"
+        )
     assert (tmp_path / "r.parts" / "0.npz").is_file() and not (tmp_path / "r.npz").exists()
 
     def counting(payload):
@@ -170,8 +172,14 @@ def test_generate_dataset__resumes_an_interrupted_run(tmp_path, two_band_env_kwa
 
     monkeypatch.setattr(F, "_feedback_task", counting)
     calls.clear()
-    p = F.generate_dataset([0, 1], out=tmp_path / "r.npz", env_kwargs=two_band_env_kwargs, n_workers=1)
+    p = F.generate_dataset(
+        [0, 1], out=tmp_path / "r.npz", env_kwargs=two_band_env_kwargs, n_workers=1, command="second"
+    )
     assert calls == [1]  # scenario 0 came from the parts folder
+    meta = json.loads(F.sidecar_path(p).read_text())
+    # the sidecar tells both invocations apart: what each computed and how long it took
+    assert [(r["command"], r["n_scenarios_computed"]) for r in meta["runs"]] == [("first", 1), ("second", 1)]
+    assert meta["command"] == "second" and meta["wall_time_s_all_runs"] >= meta["wall_time_s"]
     fresh = F.generate_dataset(
         [0, 1], out=tmp_path / "f.npz", env_kwargs=two_band_env_kwargs, n_workers=1, resume=False
     )
