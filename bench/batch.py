@@ -166,13 +166,8 @@ def _subproc_steps(model: str, n_steps: int, seed: int) -> dict:
     }
 
 
-def _vector_steps(
-    model: str, n_envs: int, n_steps: int, seed: int, n_threads: int, *, pipeline: bool = True
-) -> dict:
-    """The native vector env: env steps per second (same-step autoreset: every step solves a passage).
-
-    ``pipeline=False``: every step is one ``simulate_batch`` call (passages prepared, solved and finished
-    one phase after the other: the vector env before the pipelined step)."""
+def _vector_steps(model: str, n_envs: int, n_steps: int, seed: int, n_threads: int) -> dict:
+    """The native vector env: env steps per second (same-step autoreset: every step solves a passage)."""
     import gymnasium as gym
 
     import tbi_env  # noqa: F401
@@ -185,7 +180,6 @@ def _vector_steps(
         n_threads=int(n_threads),
         autoreset_mode="SameStep",
     )
-    vec.unwrapped._pipeline = bool(pipeline)
     try:
         vec.reset(seed=seed)
         rng = np.random.default_rng(seed)
@@ -201,17 +195,10 @@ def _vector_steps(
     return {
         "num_envs": int(n_envs),
         "n_threads": int(n_threads),
-        "pipeline": bool(pipeline),
         "steps": steps,
         "wall_s": wall,
         "env_steps_per_s": steps / wall,
     }
-
-
-def _lanes() -> int:
-    from tbi_env.physics.batched import LANES
-
-    return int(LANES)
 
 
 def main(argv=None) -> int:
@@ -354,20 +341,13 @@ def main(argv=None) -> int:
     if VECTOR_MODULE.is_file():
         sub = _subproc_steps(args.model, args.vector_steps, args.seed)
         vecs = [_vector_steps(args.model, n, args.vector_steps, args.seed, 2) for n in args.vector_envs]
-        # the same with one simulate_batch call per step (no pipelining), where it would differ
-        before = [
-            _vector_steps(args.model, n, args.vector_steps, args.seed, 2, pipeline=False)
-            for n in args.vector_envs
-            if n < 2 * _lanes()
-        ]
         sub2 = _subproc_steps(args.model, args.vector_steps, args.seed)  # again: the machine's drift
-        for v in vecs + before:
+        for v in vecs:
             v["ratio_vs_subproc"] = v["env_steps_per_s"] / sub["env_steps_per_s"]
         out["vector_env"] = {
             "subproc_vec_env": sub,
             "subproc_vec_env_again": sub2,
             "native": vecs,
-            "native_one_batch_call_per_step": before,
         }
     else:
         out["vector_env"] = {"skipped": "tbi_env/envs/vector.py does not exist yet"}

@@ -44,12 +44,11 @@ def test_bench_batch__quick_run_writes_the_documented_keys(tmp_path):
     assert {"peak_rss_growth_per_lane_mb", "lane_state_bytes"} <= set(d["memory"])
     v = d["vector_env"]
     assert "skipped" in v or (
-        {"subproc_vec_env", "native", "native_one_batch_call_per_step"} <= set(v)
+        {"subproc_vec_env", "subproc_vec_env_again", "native"} <= set(v)
         and "ratio_vs_subproc" in v["native"][0]
     )
     if "native" in v:
-        assert [r["pipeline"] for r in v["native"]] == [True] * len(v["native"])
-        assert all(r["pipeline"] is False for r in v["native_one_batch_call_per_step"])
+        assert [r["num_envs"] for r in v["native"]] == [2]
     for t in d["targets"]:
         assert {"name", "value", "min", "pass"} <= set(t)
         assert ("PASS: " if t["pass"] else "FAIL: ") + t["name"] in proc.stderr

@@ -148,8 +148,6 @@ class TrackMaintenanceVectorEnv(VectorEnv):
         self._truncations = np.zeros((n,), dtype=np.bool_)
         self._autoreset_envs = np.zeros((n,), dtype=np.bool_)
         self._elapsed = np.zeros((n,), dtype=np.int64)
-        self._pool: Any = None  # a PassagePool, made at the first pipelined step
-        self._pipeline = True  # False: every step is one simulate_batch call (bench/batch.py's "before")
 
     # ------------------------------------------------------------------------------- properties
     @property
@@ -182,17 +180,14 @@ class TrackMaintenanceVectorEnv(VectorEnv):
         Returns each sub-env's ``step`` 5-tuple ``(obs, reward, terminated, truncated, info)``, exactly
         what the scalar env's ``step`` returns, in the order of ``indices``; no autoreset. Every action is
         checked before any sub-env changes (``ValueError`` / ``RuntimeError`` as the scalar ``step``).
+        ``after(i, result)``, if given, is called for each sub-env once its result is final, in the order
+        of ``indices`` (the SB3 adapter records and resets sub-env ``i`` there).
         """
         idx = list(range(self.num_envs)) if indices is None else [int(i) for i in indices]
         if len(actions) != len(idx):
             raise ValueError(f"got {len(actions)} actions for {len(idx)} sub-envs")
         if not idx:
             return []
-        from tbi_env.physics.batched import check_threads, plan_grouping
-
-        nt = check_threads(self.n_threads)
-        if self._pipeline and plan_grouping(len(idx), nt) == "single" and nt > 1:
-            return self._step_pipelined(actions, idx, after)
         pending = [self.envs[i]._prepare_step(a) for i, a in zip(idx, actions, strict=True)]
         outcomes = self._solve(pending)
         out = []
@@ -208,32 +203,6 @@ class TrackMaintenanceVectorEnv(VectorEnv):
         if self.max_episode_steps is not None and self._elapsed[i] >= self.max_episode_steps:
             truncated = True
         return obs, reward, terminated, truncated, info
-
-    def _step_pipelined(self, actions: Sequence[Any], idx: list[int], after) -> list[tuple]:
-        """``step_sub_envs`` with the passages on a :class:`~tbi_env.physics.batch.PassagePool`: sub-env
-        ``k + 1`` is prepared while the passage of sub-env ``k`` solves, and sub-env ``k`` is finished (and
-        ``after`` called) while the later passages still solve. Same results as the batched solve."""
-        if self._pool is None:
-            from tbi_env.physics.batch import PassagePool
-
-            self._pool = PassagePool(self.n_threads)
-        pending: list[Any] = []
-
-        def passages():
-            for i, a in zip(idx, actions, strict=True):
-                pending.append(self.envs[i]._prepare_step(a))  # raises for a bad action: nothing changed
-                yield {"irregularity": pending[-1].profile, **pending[-1].passage_kwargs}
-
-        out = []
-        with limited_threads(self.envs[0]._max_threads, user_api="blas"):
-            # every passage is submitted (every action checked) before the first result comes back
-            for k, (i, res) in enumerate(zip(idx, self._pool.imap(passages(), errors="return"), strict=True)):
-                if isinstance(res, BaseException) and not isinstance(res, SOLVER_ERRORS):
-                    raise res
-                out.append(self._finish_sub_env(i, pending[k], TrackMaintenanceEnv._passage_outcome(res)))
-                if after is not None:
-                    after(i, out[-1])
-        return out
 
     def _solve(self, pending: Sequence[Any]) -> list[tuple[Any, dict[str, Any] | None, str]]:
         """One ``tbi_env.simulate_batch`` call for the prepared passages; one outcome per passage."""
@@ -400,9 +369,6 @@ class TrackMaintenanceVectorEnv(VectorEnv):
             env.set_wrapper_attr(name, v)
 
     def close_extras(self, **kwargs: Any) -> None:
-        if getattr(self, "_pool", None) is not None:
-            self._pool.close()
-            self._pool = None
         for env in getattr(self, "envs", []):
             env.close()
 

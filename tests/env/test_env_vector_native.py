@@ -315,13 +315,11 @@ def test_a_raising_batch_is_solved_lane_by_lane_so_only_the_failing_lane_fails(m
         vec.close()
 
 
-def test_pipelined_step__a_failing_passage_fails_only_its_sub_env(monkeypatch):
-    """With fewer passages than lane groups per thread, the passages run on a PassagePool (sub-env k + 1
-    prepared while k solves): a diverging passage and a raising one fail only their sub-envs, the others
-    give exactly the scalar env's step, and an invalid action raises before any sub-env changed."""
-    from tbi_env.physics.batch import PassagePool
-
-    real = PassagePool._solve
+def test_step__a_failing_passage_fails_only_its_sub_env_on_two_threads(monkeypatch):
+    """Three passages on two threads (single passages, ``grouping="auto"``): a diverging passage fails only
+    its sub-env, the others give exactly the scalar env's step, and an invalid action raises before any
+    sub-env changed."""
+    real = tbi_env.simulate_batch
     vec = TrackMaintenanceVectorEnv(3, n_threads=2, **FAST)
     refs = [TrackMaintenanceEnv(**FAST) for _ in range(3)]
     try:
@@ -329,42 +327,35 @@ def test_pipelined_step__a_failing_passage_fails_only_its_sub_env(monkeypatch):
         for k, r in enumerate(refs):
             r.reset(seed=4 + k)
         speeds = [e.speed_kmh for e in vec.envs]
-        solved = []
 
-        def fails_for_1_and_2(kwargs, catch):
-            solved.append(kwargs["speed_kmh"])
-            if kwargs["speed_kmh"] == speeds[1]:
-                return DivergenceError("state blew up", step=12, time=0.012)
-            if kwargs["speed_kmh"] == speeds[2]:
-                exc = FloatingPointError("overflow in lane 2")
-                if isinstance(exc, catch):
-                    return exc
-                raise exc
-            return real(kwargs, catch)
+        def diverges_for_1(passages, **kw):
+            out = real(passages, **kw)
+            return [
+                DivergenceError("state blew up", step=12, time=0.012) if p["speed_kmh"] == speeds[1] else r
+                for p, r in zip(passages, out, strict=True)
+            ]
 
-        monkeypatch.setattr(PassagePool, "_solve", staticmethod(fails_for_1_and_2))
+        monkeypatch.setattr(tbi_env, "simulate_batch", diverges_for_1)
         with pytest.raises(ValueError):
             vec.step(np.array([[0, 0, 0], [0, 0, 0], [0, 0, 7]]))  # sub-env 2's action is invalid
         assert [e._passage for e in vec.envs] == [0, 0, 0]  # nothing changed
         act = np.array([[1, 0, 2], [0, 2, 2], [0, 0, 0]])
-        solved.clear()
         obs, rew, term, _, infos = vec.step(act)
-        assert sorted(solved) == sorted(speeds)  # one solve per sub-env, no batch
-        assert infos["solver_failed"].tolist() == [False, True, True] and term.all()
+        assert infos["solver_failed"].tolist() == [False, True, False] and term[1]
         assert "DivergenceError" in infos["failure_reason"][1]
-        assert infos["failure_reason"][2] == "FloatingPointError: overflow in lane 2"
-        o, r, *_, inf = refs[0].step(act[0])
-        np.testing.assert_array_equal(obs[0], o)
-        assert rew[0] == r and _info_of(infos, 0)["summary"] == inf["summary"]
+        for k in (0, 2):
+            o, r, *_, inf = refs[k].step(act[k])
+            np.testing.assert_array_equal(obs[k], o)
+            assert rew[k] == r and _info_of(infos, k)["summary"] == inf["summary"]
     finally:
         vec.close()
         for r in refs:
             r.close()
 
 
-def test_pipelined_and_batched_steps_are_the_same(monkeypatch):
-    """The pipelined step (PassagePool) and the batched step (simulate_batch, forced by a plan of
-    lanes) give the same observations, rewards and infos, bit for bit."""
+def test_single_and_lane_plans_give_the_same_steps(monkeypatch):
+    """The vector env's batched step with the passages on the single-passage kernel and on lane groups
+    (the plan forced either way) gives the same observations, rewards and infos, bit for bit."""
     from tbi_env.physics import batched
 
     act = np.array([[1, 2, 0], [0, 0, 2], [2, 2, 2]])
