@@ -233,9 +233,24 @@ class SB3Policy:
         Without ``vecnormalize`` and without JSON statistics next to the model, read a legacy
         ``vecnormalize.pkl`` next to it (default False: such a model is refused with a message that
         says how to proceed).
+    action_set : str, Path or agents.action_set.ActionSet, optional
+        For a model that acts in ``Discrete(k)`` (``train.py --action-set``): the action table
+        (:mod:`agents.action_set`) that maps its actions to the env's ``MultiDiscrete`` ones, a saved
+        ``action_set.json`` (which states the env's ``nvec``) or a checked table. Default: the
+        ``action_set.json`` saved next to the model. Such a model without its table is refused, and so is
+        a table given for (or lying next to) a ``MultiDiscrete`` model. With a table, :meth:`predict`
+        returns the env's actions and ``info["nvec"]`` is the table's (the env's) ``nvec``.
     """
 
-    def __init__(self, path, name: str | None = None, *, vecnormalize=None, allow_pickle: bool = False):
+    def __init__(
+        self,
+        path,
+        name: str | None = None,
+        *,
+        vecnormalize=None,
+        allow_pickle: bool = False,
+        action_set=None,
+    ):
         from agents import model_files as F
 
         self.path = Path(path)
@@ -271,24 +286,72 @@ class SB3Policy:
                 f"path: the statistics {str(self.stats_path)!r} are for observations of shape "
                 f"{st_shape}, the model's are {tuple(shape)}"
             )
+        self.action_set, self.action_set_path = self._read_action_set(action_set)
         self._model = None
 
+    def _read_action_set(self, given):
+        """The model's action table (or None for a ``MultiDiscrete`` model), checked against the model."""
+        from agents.action_set import ACTION_SET_FILE, ActionSet, action_set_next_to, load_action_set
+
+        n = self.info.get("n_actions")
+        table = given if isinstance(given, ActionSet) else None
+        where = None if given is None or table is not None else Path(given)
+        if n is None:
+            if where is None and (found := action_set_next_to(self.path)) is not None:
+                raise ValueError(
+                    f"path: {str(found)!r} lies next to the model, but the model acts in "
+                    f"MultiDiscrete({self.info.get('nvec')}), not in Discrete(k) over an action set: a model "
+                    "of another run in this folder?"
+                )
+            if given is not None:
+                raise ValueError(
+                    f"action_set: {str(where or 'the table')!r} is for a Discrete(k) model; the model "
+                    f"{str(self.path)!r} acts in MultiDiscrete({self.info.get('nvec')})"
+                )
+            return None, None
+        if where is None and table is None:
+            where = action_set_next_to(self.path)
+            if where is None:
+                raise ValueError(
+                    f"path: the model {str(self.path)!r} acts in Discrete({n}) (trained with train.py "
+                    f"--action-set) and needs its action table, {ACTION_SET_FILE} next to it (none found); "
+                    "copy it there or name it (action_set=...)"
+                )
+        aset = table if table is not None else load_action_set(where, None, name="action_set")
+        if aset.k != n:
+            raise ValueError(
+                f"action_set: {str(where or 'the table')!r} holds {aset.k} actions, the model acts in "
+                f"Discrete({n})"
+            )
+        self.info = {**self.info, "nvec": [int(x) for x in aset.nvec]}
+        return aset, where
+
     def __getstate__(self):
-        return {"path": self.path, "name": self.name, "info": self.info, "stats": self.stats}
+        state = {"path": self.path, "name": self.name, "info": self.info, "stats": self.stats}
+        if self.action_set is not None:
+            state["action_set"] = self.action_set
+        return state
 
     def __setstate__(self, state):
         self.path, self.name = state["path"], state["name"]
         self.info, self.stats = state["info"], state["stats"]
-        self.stats_path = None
+        self.action_set = state.get("action_set")
+        self.stats_path = self.action_set_path = None
         self._model = None
 
     def describe(self) -> dict:
-        return {
+        d = {
             "name": self.name,
             "path": str(self.path),
             "num_timesteps": self.info.get("num_timesteps"),
             "normalization": None if self.stats_path is None else str(self.stats_path),
         }
+        if self.action_set is not None:  # only then: the description of other models is unchanged
+            d["action_set"] = {
+                "path": None if self.action_set_path is None else str(self.action_set_path),
+                "actions": self.action_set.actions.tolist(),
+            }
+        return d
 
     def _load(self):
         if self._model is None:
@@ -302,7 +365,12 @@ class SB3Policy:
         obs = np.asarray(observation, dtype=np.float32)
         if self.stats is not None and self.stats.norm_obs:
             obs = self.stats.normalize_obs(obs)
-        return model.predict(obs, state=state, episode_start=episode_start, deterministic=deterministic)
+        action, state = model.predict(
+            obs, state=state, episode_start=episode_start, deterministic=deterministic
+        )
+        if self.action_set is not None:  # Discrete(k) index -> the env's MultiDiscrete action
+            action = self.action_set.lookup(action)
+        return action, state
 
 
 # --------------------------------------------------------------------------------------------------

@@ -82,8 +82,9 @@ def check_model_zip(path, *, name: str = "model") -> dict[str, Any]:
     Returns
     -------
     dict
-        ``num_timesteps``, ``n_envs``, ``obs_shape`` (tuple or None) and ``nvec`` (list of int or None,
-        the ``MultiDiscrete`` action sizes), read from the zip's JSON part.
+        ``num_timesteps``, ``n_envs``, ``obs_shape`` (tuple or None), ``nvec`` (list of int or None,
+        the ``MultiDiscrete`` action sizes) and ``n_actions`` (int or None: ``k`` of a ``Discrete(k)``
+        action space, as ``train.py --action-set`` trains), read from the zip's JSON part.
 
     Raises
     ------
@@ -124,6 +125,16 @@ def check_model_zip(path, *, name: str = "model") -> dict[str, Any]:
             nvec = [int(x) for x in re.findall(r"-?\d+", str(act["nvec"]))]
         except ValueError:  # pragma: no cover - digits only
             nvec = None
+    n_actions = None
+    if (
+        isinstance(act, dict)
+        and "nvec" not in act
+        and "spaces.discrete.Discrete" in str(act.get(":type:", ""))
+    ):
+        try:
+            n_actions = int(str(act.get("n")))
+        except ValueError:
+            raise ValueError(f"{name}: {str(p)!r}: the model's Discrete action space has no size n") from None
     try:
         num_timesteps = int(data.get("num_timesteps", 0))
         n_envs = int(data.get("n_envs", 1))
@@ -136,6 +147,7 @@ def check_model_zip(path, *, name: str = "model") -> dict[str, Any]:
         "n_envs": n_envs,
         "obs_shape": _shape_of(obs.get("_shape")) if isinstance(obs, dict) else None,
         "nvec": nvec,
+        "n_actions": n_actions,
     }
 
 

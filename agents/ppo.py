@@ -643,7 +643,7 @@ def make_eval_vec_env(
     return SubprocVecEnv(fns) if kind == "subproc" and n_envs > 1 else DummyVecEnv(fns)
 
 
-def set_leave_prior(model, p_leave: float) -> None:
+def set_leave_prior(model, p_leave: float, *, leave_action: int | None = None) -> None:
     """Start the policy near do-nothing: initial P(leave) = ``p_leave`` per band, the rest shared equally.
 
     Sets the bias of the policy's action layer (``MultiDiscrete``: ``k`` logits per band, leave plus the
@@ -654,12 +654,40 @@ def set_leave_prior(model, p_leave: float) -> None:
     2/3) the marginal cost of treating one more band is almost zero and the factorised policy gets little
     signal; starting near do-nothing makes each treatment's cost and benefit visible, while every band
     still explores (1 - p_leave of the time).
+
+    A ``Discrete(k)`` policy (``train.py --action-set``: ``k`` rows of the env's actions) starts with
+    P(``leave_action``) = ``p_leave``, the index of its do-nothing action, and the other ``k - 1`` actions
+    sharing the rest equally (bias ``log(p_leave / q)`` at ``leave_action``, 0 elsewhere, ``q = (1 -
+    p_leave) / (k - 1)``); ``leave_action`` is needed there and only there.
     """
     import torch
+    from gymnasium import spaces
 
     if not 0.0 < float(p_leave) < 1.0:
         raise ValueError(f"p_leave must be in (0, 1), got {p_leave}")
     net = model.policy.action_net
+    if isinstance(model.action_space, spaces.Discrete):
+        n = int(model.action_space.n)
+        if n < 2 or net.bias.shape[0] != n:
+            raise ValueError(
+                f"set_leave_prior needs a Discrete(k) action space with k >= 2, got Discrete({n})"
+            )
+        if isinstance(leave_action, bool) or not isinstance(leave_action, (int, np.integer)):
+            raise ValueError(
+                f"leave_action: a Discrete({n}) policy needs the index of its do-nothing action "
+                f"(0..{n - 1}), got {leave_action!r}"
+            )
+        if not 0 <= int(leave_action) < n:
+            raise ValueError(f"leave_action must be in 0..{n - 1}, got {leave_action}")
+        bias = np.zeros(n, dtype=np.float32)
+        bias[int(leave_action)] = math.log(float(p_leave) / ((1.0 - float(p_leave)) / (n - 1)))
+        with torch.no_grad():
+            net.bias.copy_(torch.as_tensor(bias))
+        return
+    if leave_action is not None:
+        raise ValueError(
+            "leave_action is for a Discrete action space only (the MultiDiscrete prior is per band)"
+        )
     nvec = np.asarray(model.action_space.nvec)
     k = int(nvec.flat[0]) if nvec.size else 0
     if net.bias.shape[0] != int(nvec.sum()) or k < 2 or np.any(nvec != k):

@@ -9,7 +9,9 @@ fixed validation scenarios during training (``EvalCallback`` on an env that cycl
 ``--resume <checkpoint.zip>`` continues a run up to ``--total-steps`` in total. ``--ray [ADDRESS]``
 collects the experience on a Ray cluster (:class:`agents.ray_vec_env.RayVecEnv`: the sub-envs in
 ``--ray-workers`` actors, the learner here; the same model as the local run for the same seed and
-``--n-envs``; needs ``pip install 'tbi-env[ray]'``).
+``--n-envs``; needs ``pip install 'tbi-env[ray]'``). ``--action-set FILE`` lets PPO act in ``Discrete(k)``
+over ``k`` of the env's actions (:mod:`agents.action_set`, e.g. the reduced action set of a fitted report;
+saved as ``action_set.json`` next to the models, where :class:`agents.evaluation.SB3Policy` reads it).
 
 Nothing is ever clobbered: every argument, the hyperparameter file, the env arguments, the checkpoint to
 resume and the output folder are checked before anything is written; a non-empty ``--out`` is refused
@@ -29,6 +31,7 @@ Examples::
     python train.py --total-steps 6000 --seed 3 --out runs/ppo-s3
     python train.py --resume runs/ppo/checkpoints/ppo_1536_steps.zip --total-steps 6000
     python train.py --ray auto --n-envs 32 --ray-workers 8  # experience from the cluster of this machine
+    python train.py --action-set agents/results/fitted/report.json --out runs/ppo-reduced
     tensorboard --logdir runs/ppo/tb
 """
 
@@ -64,6 +67,7 @@ RUN_ENTRIES = (
     "config.yml",
     "vecnormalize.json",
     "vecnormalize.pkl",
+    "action_set.json",
 )
 
 MAX_TOTAL_STEPS = 10**9
@@ -218,6 +222,18 @@ def build_parser(prog: str | None = "train.py") -> argparse.ArgumentParser:
         help="with --ray: Ray actors holding the training envs (contiguous blocks of n-envs; default: "
         "min(n-envs, the cluster's CPUs / --n-threads)); results do not depend on it",
     )
+    p.add_argument(
+        "--action-set",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="JSON table of k distinct env actions (one code per band: 0 leave, 1 grind, 2 tamp): PPO then "
+        "acts in Discrete(k), action i being the table's row i, instead of in the env's MultiDiscrete "
+        'space. {"actions": [[...], ...]} (k x n_bands integers) or a fitted report (report.json of '
+        "python -m agents.fitted: its reduced_action_set). Saved as action_set.json next to the models "
+        "(the benchmark reads it); --leave-prior is then the initial probability of the table's "
+        "do-nothing action. With --resume the checkpoint's own set is used; a different one is refused",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--verbose", type=int, default=0, choices=(0, 1, 2), help="SB3 verbosity")
     return p
@@ -251,6 +267,8 @@ class TrainPlan:
     stats_path: Path | None
     previous_config: str | None
     previous_evaluations: dict | None
+    action_set: Any = None  # agents.action_set.ActionSet (PPO acts in Discrete(k)) or None (MultiDiscrete)
+    action_set_source: str | None = None  # the file it was read from
 
 
 def _check_args(args) -> None:
@@ -363,6 +381,7 @@ def plan_training(args) -> TrainPlan:
     """
     from agents import model_files as F
     from agents import ppo as H
+    from agents.action_set import load_action_set
     from agents.evaluation import make_eval_env
 
     _check_args(args)
@@ -398,6 +417,9 @@ def plan_training(args) -> TrainPlan:
         nvec = [int(x) for x in env.action_space.nvec]
     finally:
         env.close()
+    aset_file = getattr(args, "action_set", None)
+    aset = None if aset_file is None else load_action_set(aset_file, nvec, name="--action-set")
+    aset_source = None if aset_file is None else str(aset_file)
     out = Path(args.out)
     _check_out_writable(out)
     non_empty = out.is_dir() and any(out.iterdir())
@@ -422,6 +444,7 @@ def plan_training(args) -> TrainPlan:
                 f"--resume: the checkpoint's actions are MultiDiscrete({info['nvec']}), the env's "
                 f"MultiDiscrete({nvec}) (other env_kwargs?)"
             )
+        aset, aset_source = _resume_action_set(args.resume, info, aset, aset_source, nvec)
         if info["n_envs"] != n_envs:
             raise ValueError(f"--n-envs {n_envs} differs from the checkpoint's {info['n_envs']}")
         start = info["num_timesteps"]
@@ -517,6 +540,14 @@ def plan_training(args) -> TrainPlan:
         connect_ray(args.ray, num_cpus=None if want is None else max(want, os.cpu_count() or 1))
     n_eval_envs = n_envs if args.eval_episodes % n_envs == 0 else 1
     leave_prior = None if args.resume is not None else (0.8 if args.leave_prior is None else args.leave_prior)
+    if aset is not None and leave_prior and (aset.leave_index is None or aset.k < 2):
+        if args.leave_prior is not None:
+            raise ValueError(
+                f"--leave-prior {args.leave_prior} with --action-set sets the initial probability of the "
+                f"do-nothing action {[0] * aset.n_bands}, which the {aset.k} action(s) of {aset_source!r} "
+                "lack (or it is the only one); add it to the set or give --leave-prior 0"
+            )
+        leave_prior = 0.0  # the default prior needs a do-nothing action among others: a uniform start
     return TrainPlan(
         args=args,
         raw=raw,
@@ -539,7 +570,44 @@ def plan_training(args) -> TrainPlan:
         stats_path=stats_path,
         previous_config=prev_config,
         previous_evaluations=prev_eval,
+        action_set=aset,
+        action_set_source=aset_source,
     )
+
+
+def _resume_action_set(resume: Path, info: dict, aset, aset_source: str | None, nvec: list[int]):
+    """The action set a resumed run continues with: the checkpoint's own (``action_set.json`` next to it),
+    which ``--action-set`` may repeat but not change; none for a ``MultiDiscrete`` checkpoint."""
+    from agents.action_set import ACTION_SET_FILE, action_set_next_to, load_action_set
+
+    n = info.get("n_actions")
+    if n is None:
+        if aset is not None:
+            raise ValueError(
+                f"--action-set: the checkpoint {str(resume)!r} acts in MultiDiscrete({info['nvec']}) "
+                "(trained without --action-set); a resumed run keeps its action space: leave out "
+                "--action-set"
+            )
+        return None, None
+    saved_path = action_set_next_to(resume)
+    if saved_path is None:
+        raise ValueError(
+            f"--resume: the checkpoint {str(resume)!r} acts in Discrete({n}) (trained with --action-set) "
+            f"but has no {ACTION_SET_FILE} next to it: copy its run's {ACTION_SET_FILE} into "
+            f"{str(resume.parent)!r}"
+        )
+    saved = load_action_set(saved_path, nvec, name="--resume: action set")
+    if saved.k != n:
+        raise ValueError(
+            f"--resume: {str(saved_path)!r} holds {saved.k} actions, the checkpoint acts in Discrete({n})"
+        )
+    if aset is not None and not aset.same_as(saved):
+        raise ValueError(
+            f"--action-set {aset_source!r} differs from the action set the checkpoint was trained with "
+            f"({str(saved_path)!r}); a resumed run keeps its actions: leave out --action-set or give "
+            "that file"
+        )
+    return saved, str(saved_path) if aset_source is None else aset_source
 
 
 # --------------------------------------------------------------------------------------------------
@@ -704,6 +772,13 @@ def run_plan(plan: TrainPlan) -> Path:
     AtomicCheckpoint, SaveBest, AtomicEval = _callbacks()
     torch.set_num_threads(1)
     _prepare_out(plan)
+    aset = plan.action_set
+    if aset is not None:  # the table next to every model this run writes (SB3Policy reads it)
+        from agents.action_set import ACTION_SET_FILE
+
+        aset.save(out / ACTION_SET_FILE)
+        if plan.save_freq > 0:
+            aset.save(out / "checkpoints" / ACTION_SET_FILE)
     append = plan.mode == "resume"
     started = _dt.datetime.now(_dt.UTC)
     t0 = time.perf_counter()
@@ -725,6 +800,10 @@ def run_plan(plan: TrainPlan) -> Path:
     ray_info = None if ray_address is None else {"address": ray_address, "workers": int(venv.n_workers)}
     eval_env = None
     try:
+        if aset is not None:  # PPO acts in Discrete(k): index i -> the env's action aset.actions[i]
+            from agents.vec_env import VecActionTable
+
+            venv = VecActionTable(venv, aset)
         if plan.eval_freq > 0:
             eval_env = H.make_eval_vec_env(
                 range(args.eval_episodes),
@@ -736,6 +815,8 @@ def run_plan(plan: TrainPlan) -> Path:
                 n_threads=args.n_threads,
                 monitor_append=append,
             )
+            if aset is not None:  # the learning curves: the same mapping of the actions
+                eval_env = VecActionTable(eval_env, aset)
         if norm:
             venv = VecNormalize(venv, gamma=ppo_kwargs.get("gamma", 0.99), **norm)
             if plan.stats is not None:
@@ -759,7 +840,10 @@ def run_plan(plan: TrainPlan) -> Path:
                 **ppo_kwargs,
             )
             if plan.leave_prior:
-                H.set_leave_prior(model, plan.leave_prior)
+                if aset is None:
+                    H.set_leave_prior(model, plan.leave_prior)
+                else:
+                    H.set_leave_prior(model, plan.leave_prior, leave_action=aset.leave_index)
         remaining = total - int(model.num_timesteps)
         callbacks = [H.InfoTermsCallback(info_keywords)]
         if plan.save_freq > 0:
@@ -834,6 +918,13 @@ def run_plan(plan: TrainPlan) -> Path:
             },
             "versions": _versions(),
         }
+        if aset is not None:  # only then: the config of a MultiDiscrete run is unchanged
+            config["action_set"] = {
+                "source": plan.action_set_source,
+                "file": ACTION_SET_FILE,
+                "k": aset.k,
+                "leave_index": aset.leave_index,
+            }
         if plan.previous_config is not None:
             try:
                 config["previous_config"] = yaml.safe_load(plan.previous_config)

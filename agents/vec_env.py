@@ -13,6 +13,10 @@ every ``step`` solves the N passages with one ``tbi_env.simulate_batch`` call:
   and columns as the per-worker Monitors), so ``evaluate_policy``, ``rollout/ep_*`` and the monitor CSVs
   read the same;
 - optional fixed-scenario cycling per env (the ``FixedScenarioCycle`` of the evaluation envs).
+
+:class:`VecActionTable` wraps any SB3 ``VecEnv`` of ``MultiDiscrete`` actions (this one,
+:class:`agents.ray_vec_env.RayVecEnv`, ``DummyVecEnv``, ``SubprocVecEnv``) so that the learner acts in
+``Discrete(k)`` over a table of ``k`` of the env's actions (``train.py --action-set``).
 """
 
 from __future__ import annotations
@@ -25,12 +29,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from gymnasium import spaces
 from stable_baselines3.common.monitor import Monitor, ResultsWriter
-from stable_baselines3.common.vec_env.base_vec_env import VecEnv
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvWrapper
 
 from agents.evaluation import ENV_ID
 
-__all__ = ["NativeVecEnv", "monitor_csv_start"]
+__all__ = ["NativeVecEnv", "VecActionTable", "monitor_csv_start"]
 
 
 def monitor_csv_start(path) -> float | None:
@@ -282,3 +287,52 @@ class NativeVecEnv(VecEnv):
 
     def get_episode_lengths(self) -> list[list[int]]:
         return [] if self._recorders is None else [list(r.episode_lengths) for r in self._recorders]
+
+
+class VecActionTable(VecEnvWrapper):
+    """The learner acts in ``Discrete(k)``; action ``i`` of env ``j`` steps it with the row ``i`` of a table.
+
+    Wraps any SB3 ``VecEnv`` with a ``MultiDiscrete`` action space (:class:`NativeVecEnv`,
+    :class:`agents.ray_vec_env.RayVecEnv`, ``DummyVecEnv``, ``SubprocVecEnv``): ``step_async`` maps the
+    batch of ``n_envs`` indices to the ``(n_envs, n_bands)`` actions of the table and steps the wrapped
+    env with them; observations, rewards, dones and infos are the wrapped env's (``info["action"]`` is the
+    applied ``MultiDiscrete`` action). Everything else (seeds, Monitor records, attributes) is forwarded.
+
+    Parameters
+    ----------
+    venv : VecEnv
+        The wrapped vector env (``MultiDiscrete`` actions).
+    action_set : agents.action_set.ActionSet
+        The table: ``k`` distinct actions of the wrapped env's action space.
+    """
+
+    def __init__(self, venv: VecEnv, action_set):
+        space = venv.action_space
+        if not isinstance(space, spaces.MultiDiscrete):
+            raise TypeError(
+                "VecActionTable needs a vec env with a MultiDiscrete action space, got "
+                f"{type(space).__name__}"
+            )
+        nvec = tuple(int(x) for x in np.asarray(space.nvec).reshape(-1))
+        if tuple(action_set.nvec) != nvec:
+            raise ValueError(
+                f"action_set: the actions are for MultiDiscrete({list(action_set.nvec)}), the env's are "
+                f"MultiDiscrete({list(nvec)})"
+            )
+        super().__init__(venv, action_space=spaces.Discrete(action_set.k))
+        self.action_set = action_set
+        self._dtype = space.dtype
+
+    def step_async(self, actions: np.ndarray) -> None:
+        idx = np.asarray(actions).reshape(-1)
+        if idx.shape != (self.num_envs,):
+            raise ValueError(
+                f"actions must hold one index per env ({self.num_envs}), got shape {np.shape(actions)}"
+            )
+        self.venv.step_async(self.action_set.lookup(idx).astype(self._dtype, copy=False))
+
+    def step_wait(self):
+        return self.venv.step_wait()
+
+    def reset(self):
+        return self.venv.reset()
