@@ -231,8 +231,7 @@ class NativeVecEnv(VecEnv):
             raise RuntimeError("step_async() must be called before step_wait()")
         actions = [self.actions[i] for i in range(self.num_envs)]
         self.actions = None
-        # each env's bookkeeping and reset run as soon as its step is finished, while the later envs'
-        # passages may still be solving (the native vec env's pipelined step)
+        # each env's bookkeeping and reset run in step_sub_envs's per-sub-env callback, in env order
         self.venv.step_sub_envs(actions, after=self._after_step)
         obs_out, rews, dones = np.copy(self.buf_obs), np.copy(self.buf_rews), np.copy(self.buf_dones)
         return obs_out, rews, dones, deepcopy(self.buf_infos)
