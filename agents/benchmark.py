@@ -68,7 +68,9 @@ from agents.registry import (
     BUILTIN_POLICIES,
     DEFAULT_GRID_SCENARIOS,
     DEFAULT_N_ORACLE,
+    attainable_reference,
     build_policies,
+    default_policies,
     env_fingerprint,
     json_object,
     parse_scenarios,
@@ -108,6 +110,7 @@ class PolicySummary:
     score: ConfidenceInterval | None  # normalised: do-nothing 0, oracle 100
     vs_zero: ConfidenceInterval | None  # paired mean return difference to the zero anchor (do-nothing)
     vs_treat: ConfidenceInterval | None = None  # paired mean return difference to treat-everything
+    score_attainable: ConfidenceInterval | None = None  # normalised: do-nothing 0, the attainable anchor 100
     mean_cost_eur: float
     carbody_rate: float  # fraction of passages with car body acceleration above the limit
     unloading_rate: float  # fraction of passages with unloading ratio above the limit
@@ -125,6 +128,7 @@ class PolicySummary:
             "mean_return": ci(self.mean_return),
             "iqm_return": ci(self.iqm_return),
             "score": ci(self.score),
+            "score_attainable": ci(self.score_attainable),
             "mean_return_minus_do_nothing_paired": ci(self.vs_zero),
             "mean_return_minus_treat_everything_paired": ci(self.vs_treat),
             "mean_maintenance_cost_eur": self.mean_cost_eur,
@@ -164,12 +168,15 @@ def summarize_records(
     zero: str = "do-nothing",
     hundred: str = "oracle",
     treat: str = "treat-everything",
+    attainable: str | None = None,
     n_resamples: int = 10_000,
 ) -> list[PolicySummary]:
     """Aggregate per-episode records into one :class:`PolicySummary` per policy (in first-seen order).
 
     All policies must cover the same scenarios (common random numbers). The score is computed when the
-    ``zero`` and ``hundred`` anchor policies are present.
+    ``zero`` and ``hundred`` anchor policies are present; the attainable score (``zero`` 0, ``attainable``
+    100: the observation-limited reference, :func:`agents.registry.attainable_reference`) when ``zero``
+    and ``attainable`` are.
     """
     by = _by_policy(records)
     if not by:
@@ -187,13 +194,15 @@ def summarize_records(
     for p, d in by.items():
         rs = [d[k] for k in ref]
         n_pass = int(sum(r.n_passages for r in rs))
-        score = vs_zero = vs_treat = None
+        score = vs_zero = vs_treat = score_att = None
         if treat in ret:
             vs_treat = paired_difference_ci(ret[p], ret[treat], rng=rng, n_resamples=n_resamples)
         if zero in ret and hundred in ret:
             score = _score_ci(ret[p], ret[zero], ret[hundred], rng=rng, n_resamples=n_resamples)
         if zero in ret:
             vs_zero = paired_difference_ci(ret[p], ret[zero], rng=rng, n_resamples=n_resamples)
+        if attainable is not None and zero in ret and attainable in ret:
+            score_att = _score_ci(ret[p], ret[zero], ret[attainable], rng=rng, n_resamples=n_resamples)
         out.append(
             PolicySummary(
                 policy=p,
@@ -203,6 +212,7 @@ def summarize_records(
                 score=score,
                 vs_zero=vs_zero,
                 vs_treat=vs_treat,
+                score_attainable=score_att,
                 mean_cost_eur=float(np.mean([r.maintenance_cost_eur for r in rs])),
                 carbody_rate=sum(r.carbody_exceedances for r in rs) / n_pass,
                 unloading_rate=sum(r.unloading_exceedances for r in rs) / n_pass,
@@ -214,9 +224,14 @@ def summarize_records(
 
 
 def format_table(
-    summaries: Sequence[PolicySummary], *, limits: Mapping[str, float] | None = None, score: bool = True
+    summaries: Sequence[PolicySummary],
+    *,
+    limits: Mapping[str, float] | None = None,
+    score: bool = True,
+    attainable: str | None = None,
 ) -> str:
-    """Markdown table of the summaries (``score=False`` drops the normalised-score column)."""
+    """Markdown table of the summaries (``score=False`` drops the normalised-score column; ``attainable``,
+    the name of the attainable anchor, adds the attainable-score column where the summaries have it)."""
     a_lim = "" if not limits else f" > {limits['carbody_acceleration_limit']:g} m/s²"
     u_lim = "" if not limits else f" > {limits['unloading_ratio_limit']:g}"
 
@@ -232,6 +247,9 @@ def format_table(
     ]
     if score:
         cols.append("score (do-nothing 0, oracle 100) [95 % CI]")
+    att = attainable is not None and any(s.score_attainable is not None for s in summaries)
+    if att:
+        cols.append(f"score (do-nothing 0, {attainable} 100) [95 % CI]")
     cols += ["mean cost [EUR]", f"car body acc.{a_lim}", f"unloading ratio{u_lim}", "wheel jump", "n"]
     rows = ["| " + " | ".join(cols) + " |", "|" + "|".join(["---"] + ["---:"] * (len(cols) - 1)) + "|"]
     for s in summaries:
@@ -248,6 +266,9 @@ def format_table(
                 if s.score is None
                 else f"{s.score.estimate:.1f} [{s.score.low:.1f}, {s.score.high:.1f}]"
             )
+        if att:
+            c = s.score_attainable
+            cells.append("n/a" if c is None else f"{c.estimate:.1f} [{c.low:.1f}, {c.high:.1f}]")
         cells += [
             f"{s.mean_cost_eur:,.0f}",
             f"{100 * s.carbody_rate:.1f} %",
@@ -456,7 +477,7 @@ def _use_reference(names, want, *, env_kwargs, split, grid_scenarios, reference_
 
 def run_benchmark(
     *,
-    policies: Sequence[str] = DEFAULT_POLICIES,
+    policies: Sequence[str] | None = None,
     ppo: Sequence[str] = (),
     fitted: Sequence[str] = (),
     scenarios: Sequence[int] | None = None,
@@ -542,7 +563,7 @@ def run_benchmark(
         extra = sorted(set(oracle_scenarios) - set(scenarios))
         if extra:
             raise ValueError(f"oracle_scenarios must be a subset of scenarios; {extra[:5]} are not")
-    names = list(policies)
+    names = list(default_policies(env_kwargs) if policies is None else policies)
     for n in names:
         if n not in DEFAULT_POLICIES:
             raise ValueError(
@@ -725,7 +746,7 @@ def _evaluate_and_write(
     )
     if "threshold-tuned" in ref_info.get("used_for", {}):  # filled only when the set is used
         info.setdefault("grid_search", ref.meta.get("grid_search"))
-    ppo_names = [n for n in pols if n not in DEFAULT_POLICIES]  # the PPO models and the fitted policies
+    ppo_names = [n for n in pols if n not in live_names]  # the PPO models and the --fitted policies
     fitted_names = ppo_names[len(ppo_names) - n_fitted :] if n_fitted else []
     # one job of independent tasks for every live policy (each on its scenarios), journalled in `out`
     jobs = {p: (pols[p], want[p]) for p in live_names}
@@ -747,8 +768,10 @@ def _evaluate_and_write(
     main_recs = [r for r in records if r.policy != "oracle"]
     oset = set(oracle_scenarios)
     sub_recs = [r for r in records if r.scenario in oset] if "oracle" in names else []
-    summaries = summarize_records(main_recs, seed=seed) if main_recs else []
-    sub_summaries = summarize_records(sub_recs, seed=seed) if sub_recs else []
+    att = attainable_reference(env_kwargs)
+    att = att if att in names else None
+    summaries = summarize_records(main_recs, seed=seed, attainable=att) if main_recs else []
+    sub_summaries = summarize_records(sub_recs, seed=seed, attainable=att) if sub_recs else []
     sep = separation(
         summaries,
         policies=[s.policy for s in summaries if s.policy not in ("do-nothing", "treat-everything")],
@@ -757,12 +780,13 @@ def _evaluate_and_write(
     if summaries:
         parts.append(
             f"All {len(scenarios)} {split} scenarios:\n\n"
-            + format_table(summaries, limits=limits, score=False)
+            + format_table(summaries, limits=limits, score=False, attainable=att)
         )
     if sub_summaries:
         parts.append(
             f"Oracle subset ({ranges_text(oracle_scenarios)}, {len(oracle_scenarios)} scenarios; "
-            "every policy on the same scenarios):\n\n" + format_table(sub_summaries, limits=limits)
+            "every policy on the same scenarios):\n\n"
+            + format_table(sub_summaries, limits=limits, attainable=att)
         )
     if sep:
         parts.append("Marginal 95 % CIs of the mean return (all scenarios):\n\n" + format_separation(sep))
@@ -809,6 +833,7 @@ def _evaluate_and_write(
         "policies": pol_meta,
         "policy_info": info,
         "fitted": fitted_names,
+        "attainable_anchor": att,
         "reference": ref_info,
         "started_utc": started.isoformat(timespec="seconds"),
         "wall_time_s": round(time.perf_counter() - t0, 1),
@@ -840,8 +865,9 @@ def build_parser(parser: argparse.ArgumentParser | None = None) -> argparse.Argu
     )
     p.add_argument(
         "--policies",
-        default=",".join(DEFAULT_POLICIES),
-        help=f"comma-separated policies from {','.join(DEFAULT_POLICIES)} (default: all)",
+        default=None,
+        help=f"comma-separated policies from {','.join(DEFAULT_POLICIES)} (default: all that exist for the "
+        "env arguments: the fitted baselines only for those they were fitted for)",
     )
     p.add_argument(
         "--ppo",
@@ -932,8 +958,8 @@ def run_from_args(args) -> int:
     from tbi_env.executor import check_ray_argument
 
     check_ray_argument("--ray", getattr(args, "ray", None))
-    names = [n.strip() for n in args.policies.split(",") if n.strip()]
-    if not names and args.policies.strip():
+    names = None if args.policies is None else [n.strip() for n in args.policies.split(",") if n.strip()]
+    if names is not None and not names and args.policies.strip():
         raise ValueError(f"--policies: no policy in {args.policies!r}")
     n_split = sc.n_scenarios(args.split)
     if args.scenarios is not None and args.n_scenarios is not None:
@@ -1003,7 +1029,8 @@ def run_from_args(args) -> int:
             read_csv(args.out / "episodes.csv"),
             limits=summary["meta"]["limits"],
             groups={"ppo": ppo_names} if ppo_names else {},
-            baselines=[n for n in names if n != "oracle"] + fitted_names,
+            baselines=[n for n in (names or default_policies(args.env_kwargs)) if n != "oracle"]
+            + fitted_names,
             out=args.out,
             seed=args.seed,
             plot=False,

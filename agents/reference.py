@@ -70,9 +70,13 @@ from agents.model_files import atomic_write_text
 from agents.registry import (
     BUILTIN_POLICIES,
     DEFAULT_GRID_SCENARIOS,
+    FITTED_DIR,
     build_policies,
+    default_policies,
     env_fingerprint,
+    fitted_policies_for,
     json_object,
+    load_fitted,
     parse_scenarios,
     ranges_text,
 )
@@ -141,6 +145,17 @@ def reference_stem(env_kwargs: Mapping[str, Any] | None = None, split: str = "te
     return f"{split}_v{sc.SCENARIO_SET_VERSION}_{key}"
 
 
+def _json_safe(x):
+    """``x`` with every non-finite float as the string ``"inf"``, ``"-inf"`` or ``"nan"`` (strict JSON)."""
+    if isinstance(x, float) and not math.isfinite(x):
+        return str(x)
+    if isinstance(x, Mapping):
+        return {k: _json_safe(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_json_safe(v) for v in x]
+    return x
+
+
 def policy_definitions(
     env_kwargs: Mapping[str, Any] | None = None, *, grid_scenarios: int | None = None
 ) -> dict[str, dict[str, Any]]:
@@ -158,9 +173,13 @@ def policy_definitions(
     try:
         base = B.baselines_from_env(env, B.BASELINE_NAMES)
         methods = B.ObservationLayout.from_env(env).methods
+        fitted = {n: load_fitted(n, env_kwargs, env=env) for n in fitted_policies_for(env_kwargs)}
     finally:
         env.close()
     out = {n: p.describe() for n, p in base.items()}
+    for n, pol in fitted.items():  # defined by its parameters and the dataset it was fitted on
+        sha = (json.loads((FITTED_DIR / f"{n}.json").read_text()).get("dataset") or {}).get("sha256")
+        out[n] = _json_safe(pol.describe()) | {"dataset_sha256": sha}
     n_grid = DEFAULT_GRID_SCENARIOS if grid_scenarios is None else int(grid_scenarios)
     # the grid the search uses for this env's methods (the v0 DEFAULT_GRID for the default env)
     grid = {k: [("inf" if math.isinf(v) else v) for v in vals] for k, vals in G.default_grid(methods).items()}
@@ -416,6 +435,8 @@ def live_policies(ref: ReferenceSet | None, env_kwargs: Mapping[str, Any] | None
         out["threshold-tuned"] = G.threshold_policy_from_params(
             d["layout"], d["limits_mm"], d["methods"], res.best_params, name="threshold-tuned"
         )
+    for n in fitted_policies_for(env_kwargs):
+        out[n] = load_fitted(n, env_kwargs)
     return out
 
 
@@ -450,7 +471,7 @@ def generate(
     *,
     scenarios: Sequence[int],
     oracle_scenarios: Sequence[int],
-    policies: Sequence[str] = REFERENCE_POLICIES,
+    policies: Sequence[str] | None = None,
     env_kwargs: Mapping[str, Any] | None = None,
     split: str = "test",
     n_workers: int = 2,
@@ -522,6 +543,8 @@ def _generate(
     progress: bool,
 ) -> Path:
     t0 = time.perf_counter()
+    if policies is None:
+        policies = default_policies(env_kwargs)
     n_grid = DEFAULT_GRID_SCENARIOS if grid_scenarios is None else int(grid_scenarios)
     defs = policy_definitions(env_kwargs, grid_scenarios=n_grid)
     ref = load_reference(env_kwargs, split, directory)
@@ -693,7 +716,11 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m agents.reference", description=__doc__.splitlines()[0])
     ap.add_argument("--scenarios", default="0-1999", help='scenarios of the baselines, e.g. "0-1999"')
     ap.add_argument("--oracle-scenarios", default="0-199", help='scenarios of the oracle (or "none")')
-    ap.add_argument("--policies", default=",".join(REFERENCE_POLICIES))
+    ap.add_argument(
+        "--policies",
+        default=None,
+        help="comma-separated reference policies (default: all that exist for the env arguments)",
+    )
     ap.add_argument("--env-kwargs", type=json_object, default=None, help="JSON dict of env kwargs")
     ap.add_argument("--split", default="test", choices=("test", "validation"))
     ap.add_argument("--n-workers", type=int, default=2)
@@ -730,7 +757,11 @@ def main(argv=None) -> int:
             print(path)
             return 0
         check_ray_argument("--ray", args.ray)
-        names = [n.strip() for n in args.policies.split(",") if n.strip()]
+        names = (
+            default_policies(args.env_kwargs)
+            if args.policies is None
+            else [n.strip() for n in args.policies.split(",") if n.strip()]
+        )
         bad = [n for n in names if n not in REFERENCE_POLICIES]
         if bad:
             raise ValueError(f"--policies: {bad} are not reference policies {REFERENCE_POLICIES}")

@@ -18,18 +18,40 @@ from agents.evaluation import SB3Policy, make_eval_env
 __all__ = [
     "BUILTIN_POLICIES",
     "DEFAULT_GRID_SCENARIOS",
+    "FITTED_DIR",
+    "FITTED_POLICIES",
+    "attainable_reference",
     "DEFAULT_N_ORACLE",
     "build_policies",
     "cache_key",
+    "default_policies",
+    "fitted_policies_for",
+    "load_fitted",
     "env_fingerprint",
     "json_object",
     "parse_scenarios",
     "ranges_text",
 ]
 
-BUILTIN_POLICIES = ("do-nothing", "treat-everything", "random", "threshold", "threshold-tuned", "oracle")
-"""The benchmark's built-in policies (the baselines, the grid-searched threshold policy, the oracle); the
-policies a reference set may hold."""
+FITTED_POLICIES = ("best-constant", "ridge-greedy", "threshold-fitted")
+"""The fitted baselines shipped with the benchmark (:mod:`agents.fitted`, fitted on a full-feedback dataset
+of train scenarios): ``agents/results/fitted/<name>.json``, for the env arguments their dataset was
+generated with (:func:`fitted_policies_for`)."""
+
+BUILTIN_POLICIES = (
+    "do-nothing",
+    "treat-everything",
+    "random",
+    "threshold",
+    "threshold-tuned",
+    *FITTED_POLICIES,
+    "oracle",
+)
+"""The benchmark's built-in policies (the baselines, the grid-searched threshold policy, the fitted
+baselines, the oracle); the policies a reference set may hold."""
+
+FITTED_DIR = Path(__file__).resolve().parent / "results" / "fitted"
+"""Where the shipped fitted baselines live (one JSON per policy and the fit's ``report.json``)."""
 
 DEFAULT_N_ORACLE = 200
 """The oracle runs on the benchmark scenarios below this index by default (~10 s of solves each)."""
@@ -156,6 +178,100 @@ def cache_key(env_kwargs: Mapping[str, Any]) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()[:12]
 
 
+def _canonical(env_kwargs: Mapping[str, Any] | None) -> str:
+    return json.dumps(dict(env_kwargs or {}), sort_keys=True, separators=(",", ":"), default=str)
+
+
+def _fitted_file(name: str, directory=None) -> Path:
+    return Path(FITTED_DIR if directory is None else directory) / f"{name}.json"
+
+
+def fitted_policies_for(env_kwargs: Mapping[str, Any] | None = None, *, directory=None) -> tuple[str, ...]:
+    """The shipped fitted baselines (:data:`FITTED_POLICIES`) fitted for these env arguments.
+
+    A fitted policy belongs to the env arguments of the dataset it was fitted on (its JSON's
+    ``dataset.env_kwargs``); for other arguments (another model, env version or reward) there is none.
+    """
+    out = []
+    want = _canonical(env_kwargs)
+    for n in FITTED_POLICIES:
+        path = _fitted_file(n, directory)
+        try:
+            d = json.loads(path.read_text())
+        except (OSError, ValueError):
+            continue
+        if _canonical((d.get("dataset") or {}).get("env_kwargs")) == want:
+            out.append(n)
+    return tuple(out)
+
+
+def default_policies(env_kwargs: Mapping[str, Any] | None = None) -> tuple[str, ...]:
+    """The built-in policies a benchmark of these env arguments runs by default: all of
+    :data:`BUILTIN_POLICIES` but the fitted baselines that do not exist for them."""
+    have = set(fitted_policies_for(env_kwargs))
+    return tuple(n for n in BUILTIN_POLICIES if n not in FITTED_POLICIES or n in have)
+
+
+def attainable_reference(env_kwargs: Mapping[str, Any] | None = None, *, directory=None) -> str | None:
+    """The shipped fitted baseline that is the benchmark's attainable anchor for these env arguments.
+
+    The fit (``python -m agents.fitted``) estimates, out of fold on its train scenarios, how well each
+    observation-only policy family does and names the best (``report.json``:
+    ``observation_limited_reference.best``): the best policy a learner is known to reach from the
+    observation alone, and the 100 of the benchmark's second, attainable score (do-nothing 0). ``None``
+    where no fitted policy exists for the env arguments.
+    """
+    d = Path(FITTED_DIR if directory is None else directory)
+    try:
+        rep = json.loads((d / "report.json").read_text())
+    except (OSError, ValueError):
+        return None
+    best = (rep.get("observation_limited_reference") or {}).get("best")
+    return best if best in fitted_policies_for(env_kwargs, directory=directory) else None
+
+
+def load_fitted(name: str, env_kwargs: Mapping[str, Any] | None = None, *, directory=None, env=None):
+    """The shipped fitted baseline ``name`` (:data:`FITTED_POLICIES`) for these env arguments.
+
+    Raises
+    ------
+    ValueError
+        For an unknown name, a missing or unreadable file, a policy fitted for other env arguments, or one
+        whose observation layout (bands, scales, methods) is not the env's.
+    """
+    from agents import baselines as B
+    from agents.fitted import layout_to_json, load_policy
+
+    if name not in FITTED_POLICIES:
+        raise ValueError(f"unknown fitted policy {name!r}; valid: {', '.join(FITTED_POLICIES)}")
+    path = _fitted_file(name, directory)
+    if not path.is_file():
+        raise ValueError(
+            f"fitted policy {name!r}: {str(path)!r} does not exist (fit it: python -m agents.fitted)"
+        )
+    d = json.loads(path.read_text())
+    fitted_for = (d.get("dataset") or {}).get("env_kwargs")
+    if _canonical(fitted_for) != _canonical(env_kwargs):
+        raise ValueError(
+            f"fitted policy {name!r} was fitted for env_kwargs {fitted_for or {}}, "
+            f"not {dict(env_kwargs or {})}"
+        )
+    pol = load_policy(path)
+    own = env is None
+    env = make_eval_env(env_kwargs) if own else env
+    try:
+        lay = B.ObservationLayout.from_env(env)
+    finally:
+        if own:
+            env.close()
+    if layout_to_json(pol.layout) != layout_to_json(lay):
+        raise ValueError(
+            f"fitted policy {name!r}: its observation layout is not the env's (bands, scales or methods "
+            "changed since it was fitted): refit it with python -m agents.fitted"
+        )
+    return pol
+
+
 def build_policies(
     names: Sequence[str],
     ppo_paths: Sequence[str | os.PathLike] = (),
@@ -239,6 +355,8 @@ def build_policies(
                 d["layout"], d["limits_mm"], d["methods"], res.best_params, name="threshold-tuned"
             )
             info["grid_search"] = res.to_json() | {"table": f"{len(res.table)} rows (see grid_search json)"}
+        elif n in FITTED_POLICIES:
+            policies[n] = load_fitted(n, env_kwargs)
         elif n == "oracle":
             import tempfile
 

@@ -33,7 +33,7 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from agents.registry import BUILTIN_POLICIES, json_object, parse_scenarios
+from agents.registry import BUILTIN_POLICIES, default_policies, json_object, parse_scenarios
 
 __all__ = ["build_parser", "main", "study_report", "train_seeds"]
 
@@ -72,12 +72,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--env-kwargs", type=json_object, default=None, help="JSON dict of env kwargs")
     p.add_argument("--hyperparams", type=Path, default=None, help="rl-zoo3 YAML file for train.py")
     p.add_argument("--n-envs", type=int, default=None, help="parallel training envs (train.py --n-envs)")
+    p.add_argument(
+        "--action-set",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="train.py --action-set (PPO over a reduced discrete action set, e.g. a fitted report.json)",
+    )
     p.add_argument("--eval-freq", type=int, default=None, help="train.py --eval-freq (learning-curve points)")
     p.add_argument("--eval-episodes", type=int, default=None, help="train.py --eval-episodes")
     p.add_argument(
         "--baselines",
-        default=",".join(BUILTIN_POLICIES),
-        help=f"benchmark policies beside the models, from {','.join(BUILTIN_POLICIES)} (default: all)",
+        default=None,
+        help=f"benchmark policies beside the models, from {','.join(BUILTIN_POLICIES)} (default: all that "
+        "exist for the env arguments)",
     )
     p.add_argument(
         "--scenarios", default=None, help='test scenarios, e.g. "0-199" (default: the whole split)'
@@ -241,7 +249,11 @@ def run_from_args(args, *, train_main=None, run_benchmark=None, log=None) -> int
     seeds = parse_scenarios(args.seeds, name="--seeds")
     if not seeds:
         raise ValueError(f"--seeds: no seed in {args.seeds!r}")
-    baselines = [b.strip() for b in args.baselines.split(",") if b.strip()]
+    baselines = (
+        list(default_policies(args.env_kwargs))
+        if args.baselines is None
+        else [b.strip() for b in args.baselines.split(",") if b.strip()]
+    )
     bad = [b for b in baselines if b not in BUILTIN_POLICIES]
     if bad:
         raise ValueError(f"--baselines: unknown policies {bad}; choose from {BUILTIN_POLICIES}")
@@ -256,6 +268,7 @@ def run_from_args(args, *, train_main=None, run_benchmark=None, log=None) -> int
         ("--total-steps", args.total_steps),
         ("--hyperparams", args.hyperparams),
         ("--n-envs", args.n_envs),
+        ("--action-set", args.action_set),
         ("--eval-freq", args.eval_freq),
         ("--eval-episodes", args.eval_episodes),
     ):

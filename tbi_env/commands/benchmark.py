@@ -63,9 +63,9 @@ def _check(args) -> None:
     """Every check of the arguments, before any evaluation or write."""
     from agents import benchmark as B
 
-    names = [n.strip() for n in args.policies.split(",") if n.strip()]
-    unknown = [n for n in names if n not in B.DEFAULT_POLICIES]
-    if not names or unknown:
+    names = None if args.policies is None else [n.strip() for n in args.policies.split(",") if n.strip()]
+    unknown = [n for n in names or () if n not in B.DEFAULT_POLICIES]
+    if names is not None and (not names or unknown):
         raise CliError(
             f"--policies = {args.policies!r}: unknown {unknown or 'empty list'}; "
             f"valid: comma-separated from {','.join(B.DEFAULT_POLICIES)}"

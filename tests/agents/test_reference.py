@@ -169,18 +169,27 @@ def committed():
 
 def test_committed_set__covers_the_benchmark_and_matches_the_current_definitions(committed):
     n_test = sc.n_scenarios("test")
-    for p in ("do-nothing", "treat-everything", "random", "threshold", "threshold-tuned"):
+    from agents.registry import FITTED_POLICIES
+
+    baselines = ("do-nothing", "treat-everything", "random", "threshold", "threshold-tuned", *FITTED_POLICIES)
+    for p in baselines:
         assert committed.scenarios(p) == list(range(n_test)), p
     assert committed.scenarios("oracle") == list(range(200))
     assert committed.meta["policies"] == R.policy_definitions({})
     assert sorted(int(k) for k in committed.meta["oracle_results"]) == list(range(200))
-    # the oracle is never worse than any baseline on its scenarios (it searches a superset of their actions)
-    for k in range(200):
+    # where the oracle is proven optimal it is never worse than any baseline (it searched all actions)
+    res = committed.meta["oracle_results"]
+    proven = [k for k in range(200) if res[str(k)]["proven"]]
+    assert len(proven) >= 100
+    for k in proven:
         o = committed.records["oracle"][k].episode_return
-        assert all(
-            o >= committed.records[p][k].episode_return - 1e-9
-            for p in ("do-nothing", "treat-everything", "threshold", "threshold-tuned")
-        )
+        assert all(o >= committed.records[p][k].episode_return - 1e-9 for p in baselines), k
+    # and it never loses to do-nothing anywhere (version 3 always solves the all-leave action)
+    assert all(
+        committed.records["oracle"][k].episode_return
+        >= committed.records["do-nothing"][k].episode_return - 1e-9
+        for k in range(200)
+    )
 
 
 def test_committed_set__reproduces_live(committed):
