@@ -958,9 +958,12 @@ def run_from_args(args) -> int:
     from tbi_env.executor import check_ray_argument
 
     check_ray_argument("--ray", getattr(args, "ray", None))
-    names = None if args.policies is None else [n.strip() for n in args.policies.split(",") if n.strip()]
-    if names is not None and not names and args.policies.strip():
-        raise ValueError(f"--policies: no policy in {args.policies!r}")
+    if args.policies is None:
+        names = list(default_policies(args.env_kwargs))
+    else:
+        names = [n.strip() for n in args.policies.split(",") if n.strip()]
+        if not names and args.policies.strip():
+            raise ValueError(f"--policies: no policy in {args.policies!r}")
     n_split = sc.n_scenarios(args.split)
     if args.scenarios is not None and args.n_scenarios is not None:
         raise ValueError("give --scenarios or --n-scenarios, not both")
@@ -1029,8 +1032,7 @@ def run_from_args(args) -> int:
             read_csv(args.out / "episodes.csv"),
             limits=summary["meta"]["limits"],
             groups={"ppo": ppo_names} if ppo_names else {},
-            baselines=[n for n in (names or default_policies(args.env_kwargs)) if n != "oracle"]
-            + fitted_names,
+            baselines=[n for n in names if n != "oracle"] + fitted_names,
             out=args.out,
             seed=args.seed,
             plot=False,

@@ -530,6 +530,10 @@ def generate_dataset(
     if done and runs_file.is_file():
         earlier = [json.loads(x) for x in runs_file.read_text().splitlines() if x.strip()]
     n_resumed = len(done)
+
+    def this_run(n_computed: int) -> dict[str, Any]:  # one entry of the sidecar's "runs"
+        return {"command": cmd, "n_scenarios_computed": n_computed, "wall_time_s": time.perf_counter() - t0}
+
     if log is not None and done:
         log(f"full feedback: resuming, {len(done)} of {len(ks)} scenarios already done")
 
@@ -565,16 +569,9 @@ def generate_dataset(
             if own:
                 ex.close()
             if n_new:  # what this invocation computed, kept for the sidecar of a later, resumed one
-                line = {
-                    "command": cmd,
-                    "n_scenarios_computed": n_new,
-                    "wall_time_s": time.perf_counter() - t0,
-                }
                 with runs_file.open("a") as fh:
-                    fh.write(json.dumps(line) + "\n")
-    runs = earlier + [
-        {"command": cmd, "n_scenarios_computed": len(ks) - n_resumed, "wall_time_s": time.perf_counter() - t0}
-    ]
+                    fh.write(json.dumps(this_run(n_new)) + "\n")
+    runs = [*earlier, this_run(len(ks) - n_resumed)]
     arrays: dict[str, np.ndarray] = {}
     for name in ARRAYS:
         if name == "actions":

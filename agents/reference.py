@@ -70,8 +70,8 @@ from agents.model_files import atomic_write_text
 from agents.registry import (
     BUILTIN_POLICIES,
     DEFAULT_GRID_SCENARIOS,
-    FITTED_DIR,
     build_policies,
+    canonical_kwargs,
     default_policies,
     env_fingerprint,
     fitted_policies_for,
@@ -79,6 +79,7 @@ from agents.registry import (
     load_fitted,
     parse_scenarios,
     ranges_text,
+    read_fitted,
 )
 
 __all__ = [
@@ -120,17 +121,13 @@ _EXACT_FIELDS = (
 )
 
 
-def _canonical_kwargs(env_kwargs: Mapping[str, Any] | None) -> str:
-    return json.dumps(dict(env_kwargs or {}), sort_keys=True, separators=(",", ":"), default=str)
-
-
 def _same_set(meta: Mapping[str, Any], env_kwargs: Mapping[str, Any] | None, split: str) -> bool:
     """Whether metadata (of a reference set or a benchmark run) is for these env kwargs and split and the
     current scenario-set version."""
     from tbi_env.envs import scenarios as sc
 
     return (
-        _canonical_kwargs(meta.get("env_kwargs")) == _canonical_kwargs(env_kwargs)
+        canonical_kwargs(meta.get("env_kwargs")) == canonical_kwargs(env_kwargs)
         and meta.get("split") == split
         and int(meta.get("scenario_set_version", -1)) == sc.SCENARIO_SET_VERSION
     )
@@ -141,7 +138,7 @@ def reference_stem(env_kwargs: Mapping[str, Any] | None = None, split: str = "te
     from tbi_env.envs import scenarios as sc
 
     sc.n_scenarios(split)  # validates the split
-    key = hashlib.sha256(_canonical_kwargs(env_kwargs).encode()).hexdigest()[:10]
+    key = hashlib.sha256(canonical_kwargs(env_kwargs).encode()).hexdigest()[:10]
     return f"{split}_v{sc.SCENARIO_SET_VERSION}_{key}"
 
 
@@ -178,7 +175,7 @@ def policy_definitions(
         env.close()
     out = {n: p.describe() for n, p in base.items()}
     for n, pol in fitted.items():  # defined by its parameters and the dataset it was fitted on
-        sha = (json.loads((FITTED_DIR / f"{n}.json").read_text()).get("dataset") or {}).get("sha256")
+        sha = ((read_fitted(n) or {}).get("dataset") or {}).get("sha256")
         out[n] = _json_safe(pol.describe()) | {"dataset_sha256": sha}
     n_grid = DEFAULT_GRID_SCENARIOS if grid_scenarios is None else int(grid_scenarios)
     # the grid the search uses for this env's methods (the v0 DEFAULT_GRID for the default env)
@@ -425,6 +422,7 @@ def live_policies(ref: ReferenceSet | None, env_kwargs: Mapping[str, Any] | None
     try:
         out: dict[str, Any] = dict(B.baselines_from_env(env, B.BASELINE_NAMES))
         d = B.env_policy_defaults(env)
+        out.update({n: load_fitted(n, env_kwargs, env=env) for n in fitted_policies_for(env_kwargs)})
     finally:
         env.close()
     grid = None if ref is None else ref.meta.get("grid_search")
@@ -435,8 +433,6 @@ def live_policies(ref: ReferenceSet | None, env_kwargs: Mapping[str, Any] | None
         out["threshold-tuned"] = G.threshold_policy_from_params(
             d["layout"], d["limits_mm"], d["methods"], res.best_params, name="threshold-tuned"
         )
-    for n in fitted_policies_for(env_kwargs):
-        out[n] = load_fitted(n, env_kwargs)
     return out
 
 

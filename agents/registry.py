@@ -24,6 +24,7 @@ __all__ = [
     "DEFAULT_N_ORACLE",
     "build_policies",
     "cache_key",
+    "canonical_kwargs",
     "default_policies",
     "fitted_policies_for",
     "load_fitted",
@@ -31,6 +32,7 @@ __all__ = [
     "json_object",
     "parse_scenarios",
     "ranges_text",
+    "read_fitted",
 ]
 
 FITTED_POLICIES = ("best-constant", "ridge-greedy", "threshold-fitted")
@@ -178,12 +180,28 @@ def cache_key(env_kwargs: Mapping[str, Any]) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()[:12]
 
 
-def _canonical(env_kwargs: Mapping[str, Any] | None) -> str:
+def canonical_kwargs(env_kwargs: Mapping[str, Any] | None) -> str:
+    """Env kwargs as one canonical JSON text (sorted keys, no spaces): equal for equal arguments."""
     return json.dumps(dict(env_kwargs or {}), sort_keys=True, separators=(",", ":"), default=str)
 
 
 def _fitted_file(name: str, directory=None) -> Path:
     return Path(FITTED_DIR if directory is None else directory) / f"{name}.json"
+
+
+def read_fitted(name: str, *, directory=None) -> dict[str, Any] | None:
+    """The JSON object of the shipped fitted policy ``name`` (with its ``dataset`` record), or None where
+    the file is missing or is not a JSON object."""
+    try:
+        d = json.loads(_fitted_file(name, directory).read_text())
+    except (OSError, ValueError):
+        return None
+    return d if isinstance(d, dict) else None
+
+
+def _fitted_for(d: Mapping[str, Any]) -> Any:
+    """The env kwargs a fitted policy's dataset was generated with."""
+    return (d.get("dataset") or {}).get("env_kwargs")
 
 
 def fitted_policies_for(env_kwargs: Mapping[str, Any] | None = None, *, directory=None) -> tuple[str, ...]:
@@ -192,15 +210,11 @@ def fitted_policies_for(env_kwargs: Mapping[str, Any] | None = None, *, director
     A fitted policy belongs to the env arguments of the dataset it was fitted on (its JSON's
     ``dataset.env_kwargs``); for other arguments (another model, env version or reward) there is none.
     """
+    want = canonical_kwargs(env_kwargs)
     out = []
-    want = _canonical(env_kwargs)
     for n in FITTED_POLICIES:
-        path = _fitted_file(n, directory)
-        try:
-            d = json.loads(path.read_text())
-        except (OSError, ValueError):
-            continue
-        if _canonical((d.get("dataset") or {}).get("env_kwargs")) == want:
+        d = read_fitted(n, directory=directory)
+        if d is not None and canonical_kwargs(_fitted_for(d)) == want:
             out.append(n)
     return tuple(out)
 
@@ -240,23 +254,26 @@ def load_fitted(name: str, env_kwargs: Mapping[str, Any] | None = None, *, direc
         whose observation layout (bands, scales, methods) is not the env's.
     """
     from agents import baselines as B
-    from agents.fitted import layout_to_json, load_policy
+    from agents.fitted import layout_to_json, policy_from_json
 
     if name not in FITTED_POLICIES:
         raise ValueError(f"unknown fitted policy {name!r}; valid: {', '.join(FITTED_POLICIES)}")
-    path = _fitted_file(name, directory)
-    if not path.is_file():
+    d = read_fitted(name, directory=directory)
+    if d is None:
         raise ValueError(
-            f"fitted policy {name!r}: {str(path)!r} does not exist (fit it: python -m agents.fitted)"
+            f"fitted policy {name!r}: {str(_fitted_file(name, directory))!r} does not exist or is not a JSON "
+            "object (fit it: python -m agents.fitted)"
         )
-    d = json.loads(path.read_text())
-    fitted_for = (d.get("dataset") or {}).get("env_kwargs")
-    if _canonical(fitted_for) != _canonical(env_kwargs):
+    fitted_for = _fitted_for(d)
+    if canonical_kwargs(fitted_for) != canonical_kwargs(env_kwargs):
         raise ValueError(
             f"fitted policy {name!r} was fitted for env_kwargs {fitted_for or {}}, "
             f"not {dict(env_kwargs or {})}"
         )
-    pol = load_policy(path)
+    try:
+        pol = policy_from_json(d)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ValueError(f"fitted policy {name!r}: {exc}") from None
     own = env is None
     env = make_eval_env(env_kwargs) if own else env
     try:
