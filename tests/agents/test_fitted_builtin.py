@@ -5,33 +5,13 @@ import shutil
 
 import numpy as np
 import pytest
+from test_benchmark import _rec  # the benchmark tests' episode record (tests/agents on sys.path)
 
 from agents import registry as G
 from agents.benchmark import format_table, summarize_records
-from agents.evaluation import EpisodeRecord, make_eval_env
+from agents.evaluation import make_eval_env
 from agents.fitted import load_policy
 from agents.reference import policy_definitions
-
-
-def _rec(policy, k, ret):
-    return EpisodeRecord(
-        policy=policy,
-        split="test",
-        scenario=k,
-        episode_return=ret,
-        n_passages=1,
-        maintenance_cost_eur=0.0,
-        reward_cost=0.0,
-        reward_comfort=0.0,
-        reward_safety=ret,
-        carbody_acceleration_max=0.5,
-        unloading_ratio_max=0.3,
-        carbody_exceedances=0,
-        unloading_exceedances=0,
-        wheel_jumps=0,
-        speed_kmh=300.0,
-        actions="000",
-    )
 
 
 def test_fitted_policies__exist_for_the_default_env_only():
