@@ -240,23 +240,14 @@ def load_action_set(path, nvec: Sequence[int] | None = None, *, name: str = "--a
     name : str
         The option named in the error messages.
     """
-    p = Path(path)
-    where = f"{name} {str(p)!r}"
-    if not p.exists():
-        raise ValueError(f"{name}: no such file {str(p)!r}")
-    if not p.is_file():
-        raise ValueError(f"{where} is a folder, not a JSON file")
-    size = p.stat().st_size
-    if size > MAX_FILE_BYTES:
-        raise ValueError(f"{where} has {size} bytes (at most {MAX_FILE_BYTES})")
+    from agents.model_files import read_text_file
+
+    where = f"{name} {str(Path(path))!r}"
+    text = read_text_file(path, name=name, kind="JSON", max_bytes=MAX_FILE_BYTES)
     try:
-        data = json.loads(p.read_text(encoding="utf-8"))
-    except UnicodeDecodeError as exc:
-        raise ValueError(f"{where} is not UTF-8 text (byte {exc.start})") from None
+        data = json.loads(text)
     except json.JSONDecodeError as exc:
         raise ValueError(f"{where} is not valid JSON ({exc.msg} at line {exc.lineno})") from None
-    except OSError as exc:
-        raise ValueError(f"{where} cannot be read ({exc.strerror})") from None
     return parse_action_set(data, nvec, name=where)
 
 

@@ -62,6 +62,38 @@ from tbi_env._io import atomic_path, atomic_write_text  # noqa: E402  (re-export
 # --------------------------------------------------------------------------------------------------
 # Model zips
 # --------------------------------------------------------------------------------------------------
+def read_text_file(path, *, name: str, kind: str, max_bytes: int | None = None) -> str:
+    """The UTF-8 text of a small input file, or a ValueError naming the option, the file and the problem.
+
+    Parameters
+    ----------
+    path : path
+        The file.
+    name : str
+        The option or argument named in the errors (``"--action-set"``, ``"hyperparams"``).
+    kind : str
+        What the file should be (``"JSON"``, ``"YAML"``), for the error on a folder.
+    max_bytes : int, optional
+        Refuse a larger file (before reading it).
+    """
+    p = Path(path)
+    where = f"{name} {str(p)!r}"
+    if not p.exists():
+        raise ValueError(f"{name}: no such file {str(p)!r}")
+    if not p.is_file():
+        raise ValueError(f"{where} is a folder, not a {kind} file")
+    if max_bytes is not None:
+        size = p.stat().st_size
+        if size > max_bytes:
+            raise ValueError(f"{where} has {size} bytes (at most {max_bytes})")
+    try:
+        return p.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{where} is not UTF-8 text (byte {exc.start})") from None
+    except OSError as exc:
+        raise ValueError(f"{where} cannot be read ({exc.strerror})") from None
+
+
 def _shape_of(field: Any) -> tuple[int, ...] | None:
     try:
         return tuple(int(x) for x in json.loads(str(field)))

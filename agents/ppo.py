@@ -423,18 +423,11 @@ def load_hyperparams(path, env_id: str = ENV_ID) -> tuple[dict[str, Any], dict[s
     """
     import yaml
 
+    from agents.model_files import read_text_file
+
     path = Path(path)
     where = f"hyperparams {str(path)!r}"
-    if not path.exists():
-        raise ValueError(f"hyperparams: no such file {str(path)!r}")
-    if not path.is_file():
-        raise ValueError(f"{where} is a folder, not a YAML file")
-    try:
-        text = path.read_text(encoding="utf-8")
-    except UnicodeDecodeError as exc:
-        raise ValueError(f"{where} is not UTF-8 text (byte {exc.start})") from None
-    except OSError as exc:
-        raise ValueError(f"{where} cannot be read ({exc.strerror})") from None
+    text = read_text_file(path, name="hyperparams", kind="YAML")
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
