@@ -839,11 +839,10 @@ def run_plan(plan: TrainPlan) -> Path:
                 verbose=args.verbose,
                 **ppo_kwargs,
             )
-            if plan.leave_prior:
-                if aset is None:
-                    H.set_leave_prior(model, plan.leave_prior)
-                else:
-                    H.set_leave_prior(model, plan.leave_prior, leave_action=aset.leave_index)
+            if plan.leave_prior:  # Discrete(k): the prior sits on the table's do-nothing action
+                H.set_leave_prior(
+                    model, plan.leave_prior, leave_action=None if aset is None else aset.leave_index
+                )
         remaining = total - int(model.num_timesteps)
         callbacks = [H.InfoTermsCallback(info_keywords)]
         if plan.save_freq > 0:
