@@ -19,22 +19,21 @@ For action ``i`` of a scenario:
   on the bridge *and* on the approach track, so the linear solution *is* the nonlinear one and
   ``rewards[i]`` is exact up to rounding (the superposition's, ~1e-11 relative).
 - else ``lost_off_bridge[i]``: the superposition keeps contact on the bridge but a wheel loses it on the
-  approach track (:func:`agents.oracle.contact_lost_off_bridge`). The oracle's search takes such a reward
-  as exact (it looks at the on-bridge contact only), but the nonlinear solve lifts that wheel and its
-  on-bridge response differs (measured: 1e-3 relative in the car body peak on the small test model).
-  ``rewards[i]`` is the linear value, an *estimate*; ``upper_bound[i]`` is ``inf`` (none known).
+  approach track (:func:`agents.oracle.contact_lost_off_bridge`); the nonlinear solve lifts that wheel and
+  its on-bridge response differs (measured: 1e-3 relative in the car body peak on the small test model).
+  ``rewards[i]`` is the linear value, an *estimate*; ``upper_bound[i]`` the oracle's bound (oracle
+  version 4: the cost term alone, or where it could win the exact peaks before the first loss of contact,
+  :func:`agents.oracle.first_loss_prefix`). Datasets of oracle version 3 (whose search took these rewards
+  as exact, and its ``proven`` with them) have ``inf`` there.
 - else (contact lost on the bridge, not solved): ``rewards[i]`` is the oracle's *estimate* (the linear peaks,
   unloading ratio 1 and a lift of about the linear tension over the Hertz stiffness; used only to order the
-  search) and ``upper_bound[i]`` the oracle's bound (unloading ratio 1, no car body acceleration, no lift).
-  The bound assumes the nonlinear solve loses contact on the bridge too, which the oracle argues from the
-  linear solution; strictly that holds only where contact is kept off the bridge.
+  search) and ``upper_bound[i]`` the oracle's bound (unloading ratio 1, no car body acceleration, no lift,
+  where the superposition loses contact on the bridge first; else as for ``lost_off_bridge``).
 
 ``upper_bound`` equals the linear reward where ``exact``. When a linear solve of the scenario fails
 (``fallback``), only the fallback candidates of the oracle are known (do-nothing and every single-band
 treatment, fully solved); every other entry is NaN with an infinite bound. ``best_index``,
-``best_reward`` and ``proven`` are those of :func:`agents.oracle.oracle_search` (unchanged by the
-off-bridge check above: ``proven`` is the oracle's claim, which takes the ``lost_off_bridge`` rewards as
-exact).
+``best_reward`` and ``proven`` are those of :func:`agents.oracle.oracle_search`.
 
 The dataset file
 ----------------
@@ -124,7 +123,7 @@ ARRAYS: dict[str, str] = {
     "upper_bound": "(n_s, n_a) float64: the oracle's upper bound of the true reward (= the linear reward "
     "where exact; inf where unknown)",
     "lost_off_bridge": "(n_s, n_a) bool: the superposition keeps contact on the bridge but loses it on the "
-    "approach track (not exact; the oracle treats it as exact)",
+    "approach track (not exact; oracle version 3 treated it as exact)",
     "scenarios": "(n_s,) int64: scenario index within the split",
     "best_index": "(n_s,) int64: the oracle's action (row of actions)",
     "best_reward": "(n_s,) float64: its reward (full solve)",
@@ -256,7 +255,6 @@ def full_feedback(
             max_full_solves=max_full_solves,
             batch_size=batch_size,
             n_threads=n_threads,
-            off_bridge=True,
         )
     except O._solver_errors() as exc:  # as oracle_search: the fallback candidates, fully solved
         s = O._fallback_core(env, n_threads=n_threads)
@@ -278,12 +276,9 @@ def full_feedback(
             raise RuntimeError("the oracle screened another action table than all_actions")
         rewards[:] = s.lin
         terms[:] = [row(t) for t in s.lin_terms]
-        off = O.contact_lost_off_bridge(s.responses, actions)
-        lost_off[:] = off & ~s.lost
-        exact[:] = ~s.lost & ~off
-        # the oracle's bound where the superposition loses contact on the bridge; none where it loses
-        # contact only off the bridge (the oracle takes the linear reward as exact there)
-        ub[:] = np.where(lost_off, np.inf, s.upper_bound)
+        lost_off[:] = s.lost_off_bridge
+        exact[:] = ~s.lost
+        ub[:] = s.upper_bound  # the oracle's bound where contact is lost (on the bridge or the approach)
         where = np.arange(n_a)
     else:
         where = action_index(s.actions, k)  # the fallback candidates' rows

@@ -18,24 +18,29 @@ system** instead:
    the bands: ``K**(n/2)`` blocks of ``K**(n/2)`` candidates), reduced to the summary values of
    :func:`tbi_env.physics.results.summarize` (peak ``|a|`` of the central car body, peak unloading ratio,
    contact lost), then the env's own ``reward_from_summary`` for each action.
-3. **Contact loss.** Superposition is exact only while every wheel keeps contact. If the linear solution
-   has ``F > 0`` everywhere on the bridge, it *is* the nonlinear solution; if it has ``F <= 0`` somewhere,
-   the nonlinear solution loses contact (otherwise it would equal the linear one). So the *contact lost*
-   flag of the superposition is exact; only the peaks of such candidates are not. For those the reward
-   has a proven upper bound — contact lost means ``F = 0`` somewhere (an unloading ratio of exactly 1), a
-   lift >= 0, and a comfort term <= 0 (the reward does not increase with car body acceleration, unloading
-   or lift) — and the oracle runs **full nonlinear solves** (``contact_loss=True``) of the contact-losing
-   candidates whose bound beats the best candidate so far, most promising first (ordered by an estimate:
-   the linear peaks and a lift of about the linear solution's tension over the Hertz stiffness), until no
-   remaining bound can win (in :func:`tbi_env.simulate_batch` chunks of up to 8 candidates, solved
+3. **Contact loss.** Superposition is exact only while every wheel keeps contact. If the linear solution has
+   ``F > 0`` everywhere (on the bridge and on the approach track), it *is* the nonlinear solution; if it has
+   ``F <= 0`` somewhere, the nonlinear solution loses contact (otherwise it would equal the linear one). So
+   the *contact lost* flag of the superposition is exact; only the peaks of such candidates are not. For those
+   the reward has a proven upper bound — contact lost means ``F = 0`` somewhere (an unloading ratio of exactly
+   1), a lift >= 0, and a comfort term <= 0 (the reward does not increase with car body acceleration,
+   unloading or lift) — and the oracle runs **full nonlinear solves** (``contact_loss=True``) of the
+   contact-losing candidates whose bound beats the best candidate so far, most promising first (ordered by an
+   estimate: the linear peaks and a lift of about the linear solution's tension over the Hertz stiffness),
+   until no remaining bound can win (in :func:`tbi_env.simulate_batch` chunks of up to 8 candidates, solved
    speculatively and replayed in this order: the same choice and counts as one solve after the other,
-   :func:`select_best`). The result is then *proven* optimal over all ``K**n`` actions
-   (``proven=True``); if the cap ``max_full_solves`` is hit first it is the best found (``proven=False``,
-   reported by the benchmark) — this happens when most actions lose contact, because the wheel-jump
-   penalty grows with the lift height, which only a full solve gives, so the bound is loose there. A
-   capped search also fully solves the all-leave action if it has not yet (one solve beyond the cap), so
-   the oracle is never worse than do-nothing (version 3; version 2 lost to do-nothing on 1 of 200 test
-   scenarios, by 0.43).
+   :func:`select_best`). A loss of contact on the approach track only (the reward reads the bridge) makes a
+   candidate's superposed reward inexact as well (:func:`contact_lost_off_bridge`), and a loss there first
+   voids the argument above; such candidates get the bound of the exact linear peaks before the first loss of
+   contact anywhere (:func:`first_loss_prefix`; or the cost term alone where that cannot win) and are searched
+   like the others (version 4; version 3 took their superposed reward as exact, and chose such an action in 17
+   of 500 training scenarios, 15 of them counted proven). The result is then *proven* optimal over all
+   ``K**n`` actions (``proven=True``); if the cap ``max_full_solves`` is hit first it is the best found
+   (``proven=False``, reported by the benchmark) — this happens when most actions lose contact, because the
+   wheel-jump penalty grows with the lift height, which only a full solve gives, so the bound is loose there.
+   A capped search also fully solves the all-leave action if it has not yet (one solve beyond the cap), so the
+   oracle is never worse than do-nothing (version 3; version 2 lost to do-nothing on 1 of 200 test scenarios,
+   by 0.43).
 4. **Verification.** The chosen action is re-solved with the full nonlinear solver on exactly the profile
    ``env.step`` passes to the solver (``passage_profile(action)``), and the superposition error (linear
    prediction vs full solve) of its reward is recorded. The benchmark then
@@ -63,7 +68,7 @@ import numpy as np
 from tbi_env.envs.maintenance import METHODS
 from tbi_env.physics.results import HISTORY_FIELDS as _HIST_KEYS
 
-ORACLE_VERSION = 3
+ORACLE_VERSION = 4
 """Version of the oracle's search (part of the benchmark's cache key)."""
 
 __all__ = [
@@ -75,6 +80,7 @@ __all__ = [
     "n_choices_of",
     "oracle_search",
     "contact_lost_off_bridge",
+    "first_loss_prefix",
     "screen_actions",
 ]
 
@@ -375,6 +381,81 @@ def contact_lost_off_bridge(br: BandResponses, actions: np.ndarray | None = None
     return np.asarray(screen_actions(fake, actions)["contact_lost"], dtype=bool)
 
 
+def first_loss_prefix(br: BandResponses, actions: np.ndarray, *, chunk: int = 64) -> dict[str, np.ndarray]:
+    """Where each action's superposed linear response first loses contact, and its exact peaks before that.
+
+    The only nonlinearity of the full solve is the contact that can open: up to the first record at which the
+    linear solution has a contact force ``<= 0`` *anywhere* (on the bridge or on the approach track), the
+    nonlinear solution is the linear one, record for record. Its peaks over the whole passage are therefore
+    at least the linear peaks over the records before that one (the *prefix*), which gives a proven upper
+    bound of the reward of a contact-losing action that holds wherever the contact is first lost
+    (:func:`_search`, version 4).
+
+    Parameters
+    ----------
+    br : BandResponses
+        Of :func:`band_responses` with ``off_bridge=True``.
+    actions : (n_c, n_bands) int array
+        The actions to examine.
+    chunk : int
+        Actions superposed at once (memory ``chunk * q * 8`` bytes; the result does not depend on it).
+
+    Returns
+    -------
+    dict
+        ``first`` (n_c,) int: the first record with a contact force <= 0 anywhere (``n_t`` if none);
+        ``on_bridge_first`` (n_c,) bool: a wheel on the bridge has a force <= 0 at that record;
+        ``carbody_acceleration_max`` (n_c,) [m/s²]: peak ``|a|`` of the central car body before it;
+        ``unloading_ratio_max`` (n_c,) [1]: ``1 - min F/P0`` on the bridge before it (0 with no record);
+        ``carbody_acceleration_weighted_max`` (n_c,) [m/s²]: the same peak of the Wb-weighted acceleration
+        of v1's standard metrics (a causal filter, so its prefix is exact as well; NaN without metrics).
+    """
+    if br.off_base is None or br.off_delta is None:
+        raise ValueError("first_loss_prefix needs band_responses(..., off_bridge=True)")
+    on = np.asarray(br.histories["on_bridge"], dtype=bool)  # (n_t, n_w)
+    nt, nb = br.n_t, br.n_bands
+    t_on = np.nonzero(on)[0]  # record of each on-bridge entry (entries in record order)
+    t_off = np.nonzero(~on)[0]
+    actions = np.asarray(actions, dtype=np.int64).reshape(-1, nb)
+    n_c = actions.shape[0]
+    inv = 1.0 / br.static_on
+    rec = np.arange(nt)
+    out = {
+        "first": np.full(n_c, nt, dtype=np.int64),
+        "on_bridge_first": np.zeros(n_c, dtype=bool),
+        "carbody_acceleration_max": np.zeros(n_c),
+        "unloading_ratio_max": np.zeros(n_c),
+        "carbody_acceleration_weighted_max": np.full(n_c, np.nan),
+    }
+
+    def superpose(base, delta, a):  # (c, q)
+        tot = np.repeat(base[None, :], a.shape[0], axis=0)
+        for b in range(nb):
+            tot += delta[b, a[:, b]]
+        return tot
+
+    for s0 in range(0, n_c, max(1, int(chunk))):
+        a = actions[s0 : s0 + max(1, int(chunk))]
+        sl = slice(s0, s0 + a.shape[0])
+        tot = superpose(br.base, br.delta, a)
+        f_off = superpose(br.off_base, br.off_delta, a)
+        first_on = np.where(tot[:, nt:] <= 0.0, t_on[None, :], nt).min(axis=1, initial=nt)
+        first_off = np.where(f_off <= 0.0, t_off[None, :], nt).min(axis=1, initial=nt)
+        first = np.minimum(first_on, first_off)
+        before = rec[None, :] < first[:, None]  # (c, n_t)
+        out["first"][sl] = first
+        out["on_bridge_first"][sl] = (first_on == first) & (first < nt)
+        out["carbody_acceleration_max"][sl] = np.where(before, np.abs(tot[:, :nt]), 0.0).max(axis=1)
+        g = np.where(t_on[None, :] < first[:, None], tot[:, nt:] * inv[None, :], np.inf).min(
+            axis=1, initial=np.inf
+        )
+        out["unloading_ratio_max"][sl] = np.where(np.isfinite(g), 1.0 - g, 0.0)
+        if br.filtered is not None:
+            w = superpose(br.filtered.base[:nt], br.filtered.delta[:, :, :nt], a)
+            out["carbody_acceleration_weighted_max"][sl] = np.where(before, np.abs(w), 0.0).max(axis=1)
+    return out
+
+
 def _prune(br: BandResponses) -> tuple[np.ndarray, np.ndarray]:
     """Indices of the car body and contact entries that can hold an extreme for *some* action (exact).
 
@@ -628,6 +709,7 @@ class _Search:
     n_linear_solves: int
     fallback: str | None = None
     responses: BandResponses | None = None
+    lost_off_bridge: np.ndarray | None = None  # (n_a,) lost on the approach track only (part of ``lost``)
 
 
 def _fallback_core(env, n_threads: int | None = 1) -> _Search:
@@ -693,15 +775,13 @@ def _search(
     max_full_solves: int = 64,
     batch_size: int = 8,
     n_threads: int | None = 1,
-    off_bridge: bool = False,
 ) -> _Search:
     """The oracle's search of the env's current scenario/passage (see :func:`oracle_search`): linear
     screening of every action, the bounds, :func:`select_best`'s full solves and the verification solve of
-    the chosen action. Raises like the linear solves when they fail (the caller falls back). ``off_bridge``
-    keeps the off-bridge contact forces in ``responses`` (the search does not use them)."""
+    the chosen action. Raises like the linear solves when they fail (the caller falls back)."""
     batch_size = _check_search_args(max_full_solves, batch_size)
     u = env.unwrapped
-    br = band_responses(env, n_threads=n_threads, off_bridge=off_bridge)
+    br = band_responses(env, n_threads=n_threads, off_bridge=True)
     scr = screen_actions(br)
     actions = scr["actions"]
     n_a = actions.shape[0]
@@ -728,7 +808,11 @@ def _search(
         r, terms = u.reward_from_summary(s, a)
         return float(r), terms
 
-    lost = scr["contact_lost"]
+    lost_on = np.asarray(scr["contact_lost"], dtype=bool)  # the superposition loses contact on the bridge
+    # ... or only on the approach track (version 4: such a reward is not exact either)
+    off_any = contact_lost_off_bridge(br, actions)
+    lost_off = off_any & ~lost_on
+    lost = lost_on | lost_off
     # kept contact: exact. Lost contact: an estimate for the search order only — unloading ratio 1 and a
     # lift of about the linear solution's tension over the Hertz stiffness (-min(F/P0) * P0 / k_H)
     import tbi_env
@@ -742,29 +826,60 @@ def _search(
         uf = float(scr_f["unloading_ratio_max"][i])
         return {
             "cbw": float(scr_f["carbody_acceleration_max"][i]),
-            "uf": min(uf, 1.0) if lost[i] else uf,
-            "lift": float(lift[i]) if lost[i] else 0.0,
+            "uf": min(uf, 1.0) if lost_on[i] else uf,
+            "lift": float(lift[i]) if lost_on[i] else 0.0,
         }
 
+    # the search's estimate where contact is lost (exact where it is kept): the linear peaks, and for a loss
+    # on the bridge unloading ratio 1 and the estimated lift
     lin_out = [
         reward_of(
             scr["carbody_acceleration_max"][i],
-            1.0 if lost[i] else scr["unloading_ratio_max"][i],
-            lost[i],
+            1.0 if lost_on[i] else scr["unloading_ratio_max"][i],
+            lost_on[i],
             actions[i],
-            lift[i] if lost[i] else -1e-6,
+            lift[i] if lost_on[i] else -1e-6,
             **filtered(i),
         )
         for i in range(n_a)
     ]
     lin = np.array([r for r, _ in lin_out])
-    # proven upper bound for contact-losing candidates: unloading ratio exactly 1, no car body acceleration
-    # and the smallest possible lift (0); valid for a reward that does not increase with any of the three.
-    # v1 judges the *filtered* wheel forces, which a lifting wheel need not drive to full unloading: its
-    # bound takes no unloading and no lift at all (the cost term alone)
+    # proven upper bounds of the contact-losing candidates, for a reward that does not increase with car body
+    # acceleration, unloading or lift:
+    # - cost only (no exposure at all): always valid;
+    # - where the superposition first loses contact on the bridge (so wherever it keeps contact on the
+    #   approach), the full solve loses it there too: unloading ratio exactly 1, no car body acceleration,
+    #   no lift (v1 judges the *filtered* wheel forces, which a lifting wheel need not drive to full
+    #   unloading: there this bound is the cost term alone);
+    # - the exact linear peaks before the first loss of contact anywhere (first_loss_prefix): the full
+    #   solve's peaks are at least these (v1: the Wb-weighted car body peak; its filtered unloading, a
+    #   zero-phase filter, is taken as 0).
     ub = lin.copy()
-    for i in np.flatnonzero(lost):
+    for i in np.flatnonzero(lost_on):
         ub[i] = reward_of(0.0, 1.0, True, actions[i], 0.0)[0]
+    off_i = np.flatnonzero(off_any)  # a loss on the approach: the first one may be there
+    if off_i.size:
+        kept = np.flatnonzero(~lost)
+        best_kept = float(lin[kept].max()) if kept.size else -math.inf
+        for i in off_i:
+            ub[i] = reward_of(0.0, 0.0, False, actions[i], -1e-6)[0]
+        # the prefix bound only where the cost-only one could win
+        need = off_i[ub[off_i] > best_kept]
+        if need.size:
+            pre = first_loss_prefix(br, actions[need])
+            for j, i in enumerate(need):
+                cbw = pre["carbody_acceleration_weighted_max"][j]
+                b = reward_of(
+                    pre["carbody_acceleration_max"][j],
+                    pre["unloading_ratio_max"][j],
+                    False,
+                    actions[i],
+                    -1e-6,
+                    cbw=0.0 if not np.isfinite(cbw) else cbw,
+                )[0]
+                if pre["on_bridge_first"][j]:
+                    b = min(b, reward_of(0.0, 1.0, True, actions[i], 0.0)[0])
+                ub[i] = min(ub[i], b)
 
     def profile_of(a):  # exactly the profile env.step passes to the solver
         return _passage_profile(u, a)
@@ -816,6 +931,7 @@ def _search(
         n_full_solves=int(n_full),
         n_linear_solves=br.n_linear_solves,
         responses=br,
+        lost_off_bridge=lost_off,
     )
 
 

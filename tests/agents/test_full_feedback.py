@@ -44,10 +44,8 @@ def test_full_feedback__rewards_are_those_of_env_step(env, k):
         elif fb.exact[i]:  # superposition: exact up to its rounding
             assert fb.rewards[i] == pytest.approx(r, rel=1e-9, abs=1e-12), i
             assert fb.terms[i] == pytest.approx([info[n] for n in fb.term_names], rel=1e-9, abs=1e-12)
-        elif fb.lost_off_bridge[i]:  # no bound known
-            assert fb.upper_bound[i] == np.inf, i
-        else:  # contact lost on the bridge and not solved: the oracle's bound
-            assert fb.upper_bound[i] >= r, i
+        else:  # contact lost (on the bridge or the approach) and not solved: the oracle's bound holds
+            assert np.isfinite(fb.upper_bound[i]) and fb.upper_bound[i] >= r, i
         assert sum(fb.terms[i].tolist()) == pytest.approx(fb.rewards[i], rel=1e-12, abs=1e-12)
     # the oracle's own search gives the same choice (one code path)
     env.reset(options={"scenario": k, "split": SPLIT})
@@ -71,14 +69,18 @@ def test_full_feedback__exact_entries_exist_and_some_are_checked(env):
 
 def test_full_feedback__contact_lost_off_the_bridge_is_not_exact(env):
     """Train scenario 1: grinding both bands keeps on-bridge contact in the superposition but loses it on the
-    approach; env.step then differs from the superposition by far more than rounding (the oracle's search
-    counts the action as exact: the dataset flags it)."""
+    approach; env.step then differs from the superposition by far more than rounding (oracle version 3
+    counted the action as exact; version 4 bounds it and the dataset flags it)."""
     fb = F.scenario_feedback(env, SPLIT, 1)
     i = int(F.action_index([1, 1], 3))
-    assert fb.lost_off_bridge[i] and not fb.exact[i] and not fb.full_solved[i]
+    assert fb.lost_off_bridge[i] and not fb.exact[i]
     ((r, info),) = _step_all(env, 1, [fb.actions[i]])
     assert not info["contact_lost"]  # on the bridge, as the superposition says
-    assert abs(fb.rewards[i] - r) > 1e-6 * abs(r)  # but not the same response
+    assert fb.upper_bound[i] >= r
+    if not fb.full_solved[i]:  # the linear estimate is not the response
+        assert abs(fb.rewards[i] - r) > 1e-6 * abs(r)
+    else:
+        assert fb.rewards[i] == r
 
 
 def test_full_feedback__rejects_a_wrong_observation(env):
@@ -254,3 +256,56 @@ def test_full_feedback__fallback_when_a_linear_solve_fails(env, monkeypatch):
     for i in np.flatnonzero(fb.full_solved):
         ((r, _),) = _step_all(env, 1, [fb.actions[i]])
         assert fb.rewards[i] == r
+
+
+def test_first_loss_prefix__the_full_solve_is_the_linear_one_before_the_first_loss(env):
+    """Oracle version 4's bound: up to the first record with a contact force <= 0 anywhere, the nonlinear
+    solve equals the superposed linear response, so its peaks are at least the prefix peaks; after that record
+    the two differ (the test would not notice a prefix that is too long)."""
+    import tbi_env
+    from agents import oracle as O
+
+    env.reset(options={"scenario": 1, "split": SPLIT})
+    u = env.unwrapped
+    br = O.band_responses(env, off_bridge=True)
+    a = np.array([[1, 1]])
+    assert O.contact_lost_off_bridge(br, a)[0] and not O.screen_actions(br, a)["contact_lost"][0]
+    pre = O.first_loss_prefix(br, a)
+    first = int(pre["first"][0])
+    assert 0 < first < br.n_t and not pre["on_bridge_first"][0]  # lost on the approach first
+    res = tbi_env.simulate(
+        **O._passage_kwargs(env), irregularity=O._passage_profile(u, a[0]), contact_loss=True
+    )
+    cv = res.carbody_acceleration.shape[1] // 2
+    on = np.asarray(br.histories["on_bridge"], dtype=bool)
+    lin = br.base + br.delta[0, 1] + br.delta[1, 1]  # (q,) [car body (n_t), F on the bridge]
+    cb = np.asarray(res.carbody_acceleration[:, cv])
+    scale = np.abs(cb).max()
+    assert np.allclose(cb[:first], lin[: br.n_t][:first], rtol=0, atol=1e-9 * scale)
+    assert np.abs(cb[first:] - lin[: br.n_t][first:]).max() > 1e-6 * scale
+    assert pre["carbody_acceleration_max"][0] == pytest.approx(np.abs(cb[:first]).max(), rel=1e-9)
+    t_on = np.nonzero(on)[0]
+    f_on = np.asarray(res.contact_force)[on]
+    p0 = br.static_on
+    g_pre = (f_on / p0)[t_on < first]
+    assert pre["unloading_ratio_max"][0] == pytest.approx(1.0 - g_pre.min(), rel=1e-9, abs=1e-12)
+    # the bound: the true peaks are at least the prefix ones
+    assert np.abs(cb).max() >= pre["carbody_acceleration_max"][0] * (1 - 1e-12)
+    assert 1.0 - (f_on / p0).min() >= pre["unloading_ratio_max"][0] - 1e-12
+
+
+def test_first_loss_prefix__no_loss_means_the_whole_record(env):
+    from agents import oracle as O
+
+    env.reset(options={"scenario": 1, "split": SPLIT})
+    br = O.band_responses(env, off_bridge=True)
+    acts = all_actions(2, 3)
+    kept = ~O.screen_actions(br, acts)["contact_lost"] & ~O.contact_lost_off_bridge(br, acts)
+    assert kept.any()
+    pre = O.first_loss_prefix(br, acts[kept], chunk=2)
+    assert np.all(pre["first"] == br.n_t) and not pre["on_bridge_first"].any()
+    scr = O.screen_actions(br, acts[kept])
+    assert np.allclose(pre["carbody_acceleration_max"], scr["carbody_acceleration_max"], rtol=1e-12)
+    assert np.allclose(pre["unloading_ratio_max"], scr["unloading_ratio_max"], rtol=1e-12)
+    with pytest.raises(ValueError, match="off_bridge=True"):
+        O.first_loss_prefix(O.band_responses(env), acts)
