@@ -416,6 +416,7 @@ def generate_dataset(
     max_full_solves: int = 64,
     batch_size: int = 8,
     executor=None,
+    ray_address: str | None = None,
     resume: bool = True,
     progress: bool = False,
     command: str | None = None,
@@ -438,7 +439,11 @@ def generate_dataset(
     max_full_solves, batch_size : int
         As :func:`agents.oracle.oracle_search`.
     executor : tbi_env.executor.Executor, optional
-        Where the scenarios run (left open); default a local pool of ``n_workers``.
+        Where the scenarios run (left open); default the one of ``ray_address`` and ``n_workers``.
+    ray_address : str, optional
+        Run the scenarios on a Ray cluster (:func:`tbi_env.executor.make_executor`: ``"local"`` for one
+        started for the job with ``n_workers`` CPUs, ``"auto"`` or ``"host:port"`` for a running one);
+        None (default): a local process pool of ``n_workers``. The dataset is the same, bit for bit.
     resume : bool
         Reuse the finished scenarios of an interrupted run with the same arguments (``out`` with
         ``.parts``); False starts anew.
@@ -456,9 +461,12 @@ def generate_dataset(
     from agents.evaluation import make_eval_env
     from agents.registry import env_fingerprint, ranges_text
     from tbi_env.envs import scenarios as sc
-    from tbi_env.executor import fingerprint_of, make_executor
+    from tbi_env.executor import check_ray_argument, fingerprint_of, make_executor
 
     t0 = time.perf_counter()
+    if ray_address is not None and executor is not None:
+        raise ValueError("give ray_address or executor, not both")
+    check_ray_argument("ray_address", ray_address)
     if env_kwargs is not None and not isinstance(env_kwargs, Mapping):
         raise TypeError(f"env_kwargs must be a dict, got {type(env_kwargs).__name__}")
     env_kwargs = dict(env_kwargs or {})
@@ -526,8 +534,11 @@ def generate_dataset(
         earlier = [json.loads(x) for x in runs_file.read_text().splitlines() if x.strip()]
     n_resumed = len(done)
 
+    ran_on: dict[str, Any] = {}  # the executor's description, once it exists
+
     def this_run(n_computed: int) -> dict[str, Any]:  # one entry of the sidecar's "runs"
-        return {"command": cmd, "n_scenarios_computed": n_computed, "wall_time_s": time.perf_counter() - t0}
+        entry = {"command": cmd, "n_scenarios_computed": n_computed, "wall_time_s": time.perf_counter() - t0}
+        return entry | ({"executor": dict(ran_on)} if ran_on else {})
 
     if log is not None and done:
         log(f"full feedback: resuming, {len(done)} of {len(ks)} scenarios already done")
@@ -545,7 +556,8 @@ def generate_dataset(
     todo = {tid: p for tid, p in todo.items() if p[2] not in done}
     if todo:
         own = executor is None
-        ex = make_executor(None, n_workers) if own else executor
+        ex = make_executor(ray_address, n_workers) if own else executor
+        ran_on.update(ex.describe())
         bar = None
         if progress:
             from tqdm.auto import tqdm
@@ -706,6 +718,7 @@ def load_dataset(path, *, verify: bool = True) -> FullFeedbackDataset:
 # --------------------------------------------------------------------------------------------------
 def build_parser() -> argparse.ArgumentParser:
     from agents.registry import json_object
+    from tbi_env.executor import add_ray_argument
 
     p = argparse.ArgumentParser(
         prog="python -m agents.full_feedback",
@@ -716,6 +729,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenarios", required=True, help='scenario indices, e.g. "0-499" or "0,3,7"')
     p.add_argument("--out", type=Path, required=True, help="the .npz file (sidecar: the same name, .json)")
     p.add_argument("--n-workers", type=int, default=2, help="worker processes (1..256)")
+    add_ray_argument(p)
     p.add_argument(
         "--env-kwargs",
         type=json_object,
@@ -733,6 +747,7 @@ def main(argv=None) -> int:
     from agents.evaluation import set_single_thread
     from agents.registry import parse_scenarios
     from tbi_env.envs import scenarios as sc
+    from tbi_env.executor import check_ray_argument
 
     args = build_parser().parse_args(argv)
     try:
@@ -743,6 +758,7 @@ def main(argv=None) -> int:
             raise ValueError(f"--max-full-solves must be >= 0, got {args.max_full_solves}")
         if args.batch_size < 1:
             raise ValueError(f"--batch-size must be >= 1, got {args.batch_size}")
+        check_ray_argument("--ray", args.ray)
         _check_out(args.out)
         set_single_thread()
         argv_used = sys.argv[1:] if argv is None else list(argv)
@@ -754,6 +770,7 @@ def main(argv=None) -> int:
             n_workers=args.n_workers,
             max_full_solves=args.max_full_solves,
             batch_size=args.batch_size,
+            ray_address=args.ray,
             resume=not args.no_resume,
             progress=not args.no_progress,
             command=" ".join(["python -m agents.full_feedback", *argv_used]),

@@ -213,3 +213,17 @@ def test_reference_cli_with_ray(ray_cluster, tmp_path):
     assert mb["generated"]["executor"]["kind"] == "ray"
     assert set(ma["oracle_results"]) == set(mb["oracle_results"]) == {"0"}
     assert ma["oracle_results"]["0"]["action"] == mb["oracle_results"]["0"]["action"]
+
+
+def test_full_feedback_cli_with_ray_writes_the_local_dataset(ray_cluster, tmp_path):
+    from agents import full_feedback as F
+
+    kw = {"model": "small", "bands": [[0.5, 5.0], [5.0, 30.0]], "sample_dx_m": 0.1, "dt": 1e-3}
+    base = ["--scenarios", "0-1", "--env-kwargs", json.dumps(kw), "--n-workers", "1", "--no-progress"]
+    assert F.main([*base, "--out", str(tmp_path / "a.npz")]) == 0
+    assert F.main([*base, "--out", str(tmp_path / "b.npz"), "--ray"]) == 0
+    assert (tmp_path / "a.npz").read_bytes() == (tmp_path / "b.npz").read_bytes()
+    ma = json.loads((tmp_path / "a.json").read_text())
+    mb = json.loads((tmp_path / "b.json").read_text())
+    assert ma["runs"][-1]["executor"]["kind"] == "local"
+    assert mb["runs"][-1]["executor"]["kind"] == "ray"

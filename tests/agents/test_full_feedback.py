@@ -188,6 +188,14 @@ def test_generate_dataset__resumes_an_interrupted_run(tmp_path, two_band_env_kwa
     assert p.read_bytes() == fresh.read_bytes()
 
 
+def test_generate_dataset__ray_address_and_executor_exclude_each_other(tmp_path, two_band_env_kwargs):
+    with LocalExecutor(1) as ex, pytest.raises(ValueError, match="ray_address or executor"):
+        F.generate_dataset(
+            [0], out=tmp_path / "x.npz", env_kwargs=two_band_env_kwargs, executor=ex, ray_address="auto"
+        )
+    assert not (tmp_path / "x.parts").exists()
+
+
 @pytest.mark.parametrize(
     ("args", "message"),
     [
