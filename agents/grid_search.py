@@ -289,7 +289,6 @@ def _batched_returns(env, split, pairs, *, n_threads: int | None = 1) -> list[fl
     passage as a solver failure. Any other solver error of a batch reruns its pairs through ``env.step``.
     """
     import tbi_env
-    from tbi_env.physics.errors import DivergenceError
 
     u = env.unwrapped
     out: list[float] = []
@@ -309,7 +308,7 @@ def _batched_returns(env, split, pairs, *, n_threads: int | None = 1) -> list[fl
         del passages
         for (k, a), res in zip(part, results, strict=True):
             env.reset(options={"scenario": int(k), "split": split})
-            summary = None if isinstance(res, DivergenceError) else res.summary()
+            summary = u.step_summary(res)  # as step scores it (v1: the standard metrics joined)
             out.append(float(u.reward_from_summary(summary, np.asarray(a, dtype=np.int64))[0]))
     return out
 

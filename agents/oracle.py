@@ -640,10 +640,7 @@ def _reward_summary(u, res) -> dict | None:
     metrics for an env that has them (v1; None when the solve failed as ``env.step`` judges it)."""
     if getattr(u, "metrics", None) is None:
         return res.summary()
-    result, summary, _ = u._passage_outcome(res)
-    if summary is None:
-        return None
-    return {**summary, **u.passage_metrics(result)}
+    return u.step_summary(res)
 
 
 def _full_solve_reward(env, profile, action) -> tuple[float, dict | None]:

@@ -250,8 +250,9 @@ class TrackMaintenanceEnv(gym.Env):
     `passage_kwargs()` (the exact keyword arguments besides `irregularity` that `step` passes to
     `tbi_env.simulate`: `speed_kmh`, `model` (the env's `ModelConfig`), `dt`, `contact_loss`),
     `resolved_wavelength_min_m(speed_kmh=None)`, `passage_metrics(result)` (the standard metrics of a
-    `PassageResult`, as `step` adds them with `metrics` on), `reward_from_summary(summary, action)` (`(reward, terms)`
-    exactly as `step` computes them), `residual_factor(method, wavelength_m)`, `cost_breakdown(action)`,
+    `PassageResult`, as `step` adds them with `metrics` on), `step_summary(result)` (the summary `step` scores for a
+    solver outcome: None for a failed passage, the standard metrics joined with `metrics` on),
+    `reward_from_summary(summary, action)` (`(reward, terms)` exactly as `step` computes them), `residual_factor(method, wavelength_m)`, `cost_breakdown(action)`,
     `reward_terms`, `decode_observation(obs)`, `observation_scale`, `carbody_acceleration_limit`,
     `unloading_ratio_limit`, `treated_length_m`, `irregularity_window`, `passage`.
 
@@ -764,6 +765,20 @@ class TrackMaintenanceEnv(gym.Env):
         from tbi_env.envs.metrics import StandardMetrics
 
         return (self.metrics or StandardMetrics())(result)
+
+    def step_summary(self, result: Any) -> dict[str, Any] | None:
+        """The summary ``step`` scores for one solver outcome, for passages solved outside the env.
+
+        ``result`` is a ``PassageResult`` of ``tbi_env.simulate(irregularity=passage_profile(a),
+        **passage_kwargs())`` (or of ``simulate_batch``), or the exception the solver raised or returned.
+        Returns None where ``step`` would judge the passage a solver failure, else the solver summary with
+        the standard metrics (:meth:`passage_metrics`) joined when the env has ``metrics`` on (v1).
+        ``reward_from_summary(step_summary(result), a)`` is then ``step``'s reward, bit for bit.
+        """
+        result, summary, _ = self._passage_outcome(result)
+        if summary is not None and self.metrics is not None:
+            summary = {**summary, **self.passage_metrics(result)}
+        return summary
 
     # ----------------------------------------------------------------------------------- reward
     def reward_from_summary(

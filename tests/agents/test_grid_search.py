@@ -92,14 +92,17 @@ def test_threshold_from_params__scales_grind_and_tamp_bands(layout):
         threshold_policy_from_params(layout, LIMITS, METHODS, {"scale": 1.0})
 
 
-def test_eval_pairs__batched_route_gives_the_env_step_returns(fast_env_kwargs, monkeypatch):
+@pytest.mark.parametrize("version", [0, 1])
+def test_eval_pairs__batched_route_gives_the_env_step_returns(fast_env_kwargs, monkeypatch, version):
     """Single-passage episodes: the simulate_batch route equals env.step, bit for bit (validation
-    scenario 0 loses contact for every action, 3 keeps it; several batches)."""
+    scenario 0 loses contact for every action, 3 keeps it; several batches). v1: scored with the standard
+    metrics, as its step scores them."""
     import agents.grid_search as gs
     from agents.evaluation import make_eval_env
 
     monkeypatch.setattr(gs, "PAIRS_PER_BATCH", 3)
     pairs = [(0, (0, 0, 0)), (3, (0, 2, 2)), (0, (2, 2, 2)), (3, (1, 0, 0)), (5, (0, 0, 0))]
+    fast_env_kwargs = {**fast_env_kwargs, **({"version": 1} if version else {})}
     env = make_eval_env(fast_env_kwargs)
     try:
         stepped = gs._stepped_returns(env, "validation", pairs)
