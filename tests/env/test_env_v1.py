@@ -192,3 +192,24 @@ def test_v1_sequential_mode_runs_with_the_calibrated_network():
     assert not term and not math.isnan(info["unloading_ratio_filtered_max"])
     _, _, term, _, _ = env.step([0] * 8)
     assert term
+
+
+@pytest.mark.parametrize("env_id", [V0, V1])
+def test_step_summary__scores_an_outside_solve_as_step_does(env_id):
+    """A passage solved outside the env (simulate with passage_profile / passage_kwargs) scored through
+    step_summary + reward_from_summary gives step's reward bit for bit (v1: the standard metrics joined);
+    a solver failure gives None, which reward_from_summary scores as the divergence penalty."""
+    from tbi_env.physics.errors import DivergenceError
+
+    env = _make(env_id)
+    u = env.unwrapped
+    env.reset(options={"scenario": 2, "split": "test"})
+    res = tbi_env.simulate(irregularity=u.passage_profile(ACTION), **u.passage_kwargs())
+    summary = u.step_summary(res)
+    assert (set(METRIC_KEYS) <= set(summary)) == (env_id == V1)
+    r, terms = u.reward_from_summary(summary, ACTION)
+    _, reward, _, _, info = env.step(ACTION)
+    assert r == reward and terms == {k: info[k] for k in terms}
+    assert u.step_summary(DivergenceError("diverged")) is None
+    _, t_fail = u.reward_from_summary(None, ACTION)
+    assert t_fail["reward_safety"] == -u.reward_fn.divergence_penalty
