@@ -155,27 +155,33 @@ def test_benchmark_uses_a_valid_set_and_rejects_a_stale_one(tmp_path, fast_env_k
 
 
 # --------------------------------------------------------------------------------------------------
-# The committed reference set of the default environment
+# The committed reference sets: the default environment (v0) and TrackMaintenance-v1
 # --------------------------------------------------------------------------------------------------
-@pytest.fixture(scope="module")
-def committed():
-    ref = R.load_reference({}, "test")
+COMMITTED = {"v0": {}, "v1": {"version": 1}}
+
+
+@pytest.fixture(scope="module", params=sorted(COMMITTED))
+def committed(request):
+    kw = COMMITTED[request.param]
+    ref = R.load_reference(kw, "test")
     if ref is None:
         pytest.fail(
-            "no committed reference set for the default env (agents/results); run python -m agents.reference"
+            f"no committed reference set for env kwargs {kw} (agents/results); run python -m agents.reference"
         )
-    return ref
+    return kw, ref
 
 
 def test_committed_set__covers_the_benchmark_and_matches_the_current_definitions(committed):
-    n_test = sc.n_scenarios("test")
-    from agents.registry import FITTED_POLICIES
+    from agents.registry import default_policies
 
-    baselines = ("do-nothing", "treat-everything", "random", "threshold", "threshold-tuned", *FITTED_POLICIES)
+    kw, committed = committed
+    n_test = sc.n_scenarios("test")
+    baselines = tuple(p for p in default_policies(kw) if p != "oracle")
+    assert {"do-nothing", "treat-everything", "random", "threshold", "threshold-tuned"} <= set(baselines)
     for p in baselines:
         assert committed.scenarios(p) == list(range(n_test)), p
     assert committed.scenarios("oracle") == list(range(200))
-    assert committed.meta["policies"] == R.policy_definitions({})
+    assert committed.meta["policies"] == R.policy_definitions(kw)
     assert sorted(int(k) for k in committed.meta["oracle_results"]) == list(range(200))
     # where the oracle is proven optimal it is never worse than any baseline (it searched all actions)
     res = committed.meta["oracle_results"]
@@ -184,7 +190,7 @@ def test_committed_set__covers_the_benchmark_and_matches_the_current_definitions
     for k in proven:
         o = committed.records["oracle"][k].episode_return
         assert all(o >= committed.records[p][k].episode_return - 1e-9 for p in baselines), k
-    # and it never loses to do-nothing anywhere (version 3 always solves the all-leave action)
+    # and it never loses to do-nothing anywhere (version >= 3 always solves the all-leave action)
     assert all(
         committed.records["oracle"][k].episode_return
         >= committed.records["do-nothing"][k].episode_return - 1e-9
@@ -194,20 +200,22 @@ def test_committed_set__covers_the_benchmark_and_matches_the_current_definitions
 
 def test_committed_set__reproduces_live(committed):
     """Three stored episodes per policy (incl. a wheel jump) re-run through env.step: same to rtol 1e-9."""
-    problems = R.spot_check(committed, R.live_policies(committed), n_per_policy=3)
+    kw, committed = committed
+    problems = R.spot_check(committed, R.live_policies(committed, kw), n_per_policy=3, env_kwargs=kw)
     assert problems == []
 
 
 def test_committed_set__oracle_search_reproduces_a_stored_choice(committed):
     """The oracle's search itself (not only its replayed action) on the cheapest stored scenario."""
-    import gymnasium
+    from agents.evaluation import make_eval_env
 
+    kw, committed = committed
     res = committed.meta["oracle_results"]
     k = min(
         (int(s) for s in res if res[s]["proven"] and res[s]["n_full_solves"] == 1),
         key=lambda s: res[str(s)]["wall_time_s"],
     )
-    env = gymnasium.make("tbi_env/TrackMaintenance-v0")
+    env = make_eval_env(kw)
     try:
         env.reset(options={"scenario": k, "split": "test"})
         found = oracle_search(env)
