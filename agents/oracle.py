@@ -357,8 +357,9 @@ def contact_lost_off_bridge(br: BandResponses, actions: np.ndarray | None = None
 
     The reward and ``contact_lost`` read only on-bridge values, but the nonlinear solve of such an action
     lifts a wheel off the approach and so differs from the superposition on the bridge too: its superposed
-    reward is then an estimate, not exact (the oracle's search treats it as exact). Exact and vectorised
-    like :func:`screen_actions` (the same pruning of entries that cannot hold the minimum).
+    reward is then an estimate, not exact (searched with a bound since oracle version 4; version 3 took it as
+    exact). Exact and vectorised like :func:`screen_actions` (the same pruning of entries that cannot hold
+    the minimum).
     """
     nb, k = br.n_bands, br.n_choices
     if actions is None:
