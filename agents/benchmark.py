@@ -290,7 +290,8 @@ def separation(
 
     Returns one dict per (policy, reference): ``gap`` is the policy's lower CI bound minus the reference's
     upper bound (> 0: ``separated``); ``verdict`` is ``"above"``, ``"below"`` (entirely below) or
-    ``"overlapping"``.
+    ``"overlapping"``; ``distance`` is the signed distance between the two intervals (``gap`` when above, the
+    policy's upper bound minus the reference's lower bound when below, 0 when they overlap).
     """
     by = {s.policy: s for s in summaries}
     names = [s.policy for s in summaries if s.policy not in against] if policies is None else list(policies)
@@ -301,11 +302,17 @@ def separation(
                 gap = by[p].mean_return.low - by[a].mean_return.high
                 below = by[p].mean_return.high < by[a].mean_return.low
                 verdict = "above" if gap > 0 else ("below" if below else "overlapping")
+                distance = {
+                    "above": gap,
+                    "below": by[p].mean_return.high - by[a].mean_return.low,
+                    "overlapping": 0.0,
+                }[verdict]
                 out.append(
                     {
                         "policy": p,
                         "against": a,
                         "gap": float(gap),
+                        "distance": float(distance),
                         "separated": bool(gap > 0),
                         "verdict": verdict,
                         "policy_ci": [by[p].mean_return.low, by[p].mean_return.high],
@@ -316,16 +323,22 @@ def separation(
 
 
 def format_separation(rows: Sequence[Mapping[str, Any]]) -> str:
-    """One line per (policy, reference) of :func:`separation`."""
+    """One line per (policy, reference) of :func:`separation`: the verdict, both intervals and how far apart
+    they are (``gap`` above or below; for overlapping intervals how far the policy's lower bound is below the
+    reference's upper bound)."""
     lines = []
     for r in rows:
         text = {"above": "entirely above", "below": "entirely below", "overlapping": "overlapping"}[
             r["verdict"]
         ]
+        if r["verdict"] == "overlapping":
+            how = f"short of separating by {-r['gap']:.3f}"
+        else:
+            how = f"gap {r['distance']:+.3f}"
         lines.append(
             f"- {r['policy']} vs {r['against']}: marginal 95 % CI {text} "
             f"([{r['policy_ci'][0]:.3f}, {r['policy_ci'][1]:.3f}] vs "
-            f"[{r['against_ci'][0]:.3f}, {r['against_ci'][1]:.3f}]; gap {r['gap']:+.3f})"
+            f"[{r['against_ci'][0]:.3f}, {r['against_ci'][1]:.3f}]; {how})"
         )
     return "\n".join(lines)
 

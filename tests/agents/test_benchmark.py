@@ -176,3 +176,33 @@ def test_benchmark_cli__bad_input(capsys):
     assert main(["--n-scenarios", "0"]) == 2
     assert "--n-scenarios" in capsys.readouterr().err
     assert main(["--policies", "nonsense", "--n-scenarios", "1", "--env-kwargs", '{"model": "small"}']) == 2
+
+
+def test_separation__verdicts_distances_and_lines():
+    """Marginal-CI separation: above, below and overlapping intervals, their signed distance and the printed
+    line (the distance between the facing ends, not the far ends)."""
+    from types import SimpleNamespace
+
+    from agents.benchmark import format_separation, separation
+
+    def s(name, lo, hi):
+        return SimpleNamespace(policy=name, mean_return=SimpleNamespace(low=lo, high=hi))
+
+    rows = separation(
+        [s("do-nothing", -1.0, -0.5), s("up", -0.3, 0.0), s("down", -3.0, -2.0), s("over", -0.7, -0.2)],
+        against=("do-nothing",),
+    )
+    by = {r["policy"]: r for r in rows}
+    assert set(by) == {"up", "down", "over"}
+    assert by["up"]["verdict"] == "above" and by["up"]["separated"]
+    assert by["up"]["gap"] == pytest.approx(0.2) and by["up"]["distance"] == pytest.approx(0.2)
+    assert by["down"]["verdict"] == "below" and not by["down"]["separated"]
+    assert by["down"]["gap"] == pytest.approx(-2.5)  # lower bound minus the reference's upper bound
+    assert by["down"]["distance"] == pytest.approx(-1.0)  # -2.0 vs -1.0: the facing ends
+    assert by["over"]["verdict"] == "overlapping" and by["over"]["distance"] == 0.0
+    text = format_separation(rows).splitlines()
+    assert text[0].endswith("entirely above ([-0.300, 0.000] vs [-1.000, -0.500]; gap +0.200)")
+    assert text[1].endswith("entirely below ([-3.000, -2.000] vs [-1.000, -0.500]; gap -1.000)")
+    assert text[2].endswith(
+        "overlapping ([-0.700, -0.200] vs [-1.000, -0.500]; short of separating by 0.200)"
+    )
