@@ -855,6 +855,7 @@ def _search(
     ub = lin.copy()
     for i in np.flatnonzero(lost_on):
         ub[i] = reward_of(0.0, 1.0, True, actions[i], 0.0)[0]
+    bridge_ub = ub.copy()  # the contact-lost-on-the-bridge bound (valid where the first loss is there)
     off_i = np.flatnonzero(off_any)  # a loss on the approach: the first one may be there
     if off_i.size:
         kept = np.flatnonzero(~lost)
@@ -875,8 +876,8 @@ def _search(
                     -1e-6,
                     cbw=0.0 if not np.isfinite(cbw) else cbw,
                 )[0]
-                if pre["on_bridge_first"][j]:
-                    b = min(b, reward_of(0.0, 1.0, True, actions[i], 0.0)[0])
+                if pre["on_bridge_first"][j]:  # so lost_on[i]: bridge_ub[i] is that bound
+                    b = min(b, bridge_ub[i])
                 ub[i] = min(ub[i], b)
 
     def profile_of(a):  # exactly the profile env.step passes to the solver
