@@ -32,7 +32,9 @@ comparing the two marginal intervals when scenarios differ much in difficulty); 
 ``100 (R - R_do-nothing) / (R_oracle - R_do-nothing)`` of the mean returns, with a paired bootstrap CI
 (scenarios resampled jointly for the three policies; oracle subset only); mean maintenance cost; and the
 rates (fraction of passages) of car body acceleration above the env's limit, of unloading ratio above the
-env's limit, and of wheel jumps (contact lost).
+env's limit, and of wheel jumps. The rates judge what the env's reward judges
+(``TrackMaintenanceEnv.judged_info_keys``): on v0 the raw peaks and any sample with a lost contact, on v1 the
+Wb-weighted car body peak, the 20 Hz unloading ratio and a wheel lifted by height and duration.
 
 Why 2 000 scenarios: returns range from 0 to about -30 between scenarios (a wheel jump in about half the
 do-nothing passages), so the marginal 95 % CI of a mean return is about +-0.8 with 200 scenarios and +-0.25
@@ -223,17 +225,38 @@ def summarize_records(
     return out
 
 
+_JUDGED_LABELS = {
+    "carbody_acceleration_max": "car body acc.",
+    "carbody_acceleration_weighted_max": "car body acc. (Wb)",
+    "unloading_ratio_max": "unloading ratio",
+    "unloading_ratio_filtered_max": "unloading ratio (20 Hz)",
+    "contact_lost": "wheel jump",
+    "wheel_lifted": "wheel lifted (height, duration)",
+}
+"""Column headers of the judged quantities (``TrackMaintenanceEnv.judged_info_keys``' values)."""
+
+
+def _judged_or_raw(judged: Mapping[str, str] | None) -> tuple[str, str, str]:
+    from tbi_env.envs.reward import RewardFn
+
+    j = {**RewardFn.judged_info_keys, **dict(judged or {})}
+    return j["carbody_acceleration"], j["unloading_ratio"], j["wheel_lift"]
+
+
 def format_table(
     summaries: Sequence[PolicySummary],
     *,
     limits: Mapping[str, float] | None = None,
     score: bool = True,
     attainable: str | None = None,
+    judged: Mapping[str, str] | None = None,
 ) -> str:
     """Markdown table of the summaries (``score=False`` drops the normalised-score column; ``attainable``,
-    the name of the attainable anchor, adds the attainable-score column where the summaries have it)."""
+    the name of the attainable anchor, adds the attainable-score column where the summaries have it;
+    ``judged``, the env's ``judged_info_keys``, names the judged quantities in the rate columns' headers)."""
     a_lim = "" if not limits else f" > {limits['carbody_acceleration_limit']:g} m/s²"
     u_lim = "" if not limits else f" > {limits['unloading_ratio_limit']:g}"
+    a_name, u_name, j_name = (_JUDGED_LABELS.get(k, k) for k in _judged_or_raw(judged))
 
     def paired(c):
         return "n/a" if c is None else f"{c.estimate:+.3f} [{c.low:+.3f}, {c.high:+.3f}]"
@@ -250,7 +273,7 @@ def format_table(
     att = attainable is not None and any(s.score_attainable is not None for s in summaries)
     if att:
         cols.append(f"score (do-nothing 0, {attainable} 100) [95 % CI]")
-    cols += ["mean cost [EUR]", f"car body acc.{a_lim}", f"unloading ratio{u_lim}", "wheel jump", "n"]
+    cols += ["mean cost [EUR]", f"{a_name}{a_lim}", f"{u_name}{u_lim}", j_name, "n"]
     rows = ["| " + " | ".join(cols) + " |", "|" + "|".join(["---"] + ["---:"] * (len(cols) - 1)) + "|"]
     for s in summaries:
         cells = [
@@ -551,7 +574,7 @@ def run_benchmark(
     """
     import tempfile
 
-    from agents.evaluation import SB3Policy, env_limits
+    from agents.evaluation import SB3Policy, env_limits, judged_keys
     from tbi_env.envs import scenarios as sc
     from tbi_env.executor import check_ray_argument
 
@@ -614,6 +637,7 @@ def run_benchmark(
         raise kind(f"env_kwargs {env_kwargs}: {exc}") from None
     try:
         limits = env_limits(env)
+        judged = judged_keys(env)
         obs_shape = tuple(env.observation_space.shape)
         nvec = [int(x) for x in env.action_space.nvec]
     finally:
@@ -682,6 +706,7 @@ def run_benchmark(
             progress=progress,
             log=log,
             limits=limits,
+            judged=judged,
             scratch_dir=Path(scratch),
             t0=t0,
             started=started,
@@ -722,6 +747,7 @@ def _evaluate_and_write(
     progress,
     log,
     limits,
+    judged=None,
     scratch_dir: Path,
     t0: float,
     started,
@@ -793,13 +819,13 @@ def _evaluate_and_write(
     if summaries:
         parts.append(
             f"All {len(scenarios)} {split} scenarios:\n\n"
-            + format_table(summaries, limits=limits, score=False, attainable=att)
+            + format_table(summaries, limits=limits, score=False, attainable=att, judged=judged)
         )
     if sub_summaries:
         parts.append(
             f"Oracle subset ({ranges_text(oracle_scenarios)}, {len(oracle_scenarios)} scenarios; "
             "every policy on the same scenarios):\n\n"
-            + format_table(sub_summaries, limits=limits, attainable=att)
+            + format_table(sub_summaries, limits=limits, attainable=att, judged=judged)
         )
     if sep:
         parts.append("Marginal 95 % CIs of the mean return (all scenarios):\n\n" + format_separation(sep))
@@ -843,6 +869,7 @@ def _evaluate_and_write(
         "scenario_set_version": sc.SCENARIO_SET_VERSION,
         "env_source_fingerprint": env_fingerprint(),
         "limits": limits,
+        "judged_info_keys": dict(judged or {}),
         "policies": pol_meta,
         "policy_info": info,
         "fitted": fitted_names,

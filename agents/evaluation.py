@@ -71,6 +71,14 @@ def env_limits(env) -> dict[str, float]:
     }
 
 
+def judged_keys(env) -> dict[str, str]:
+    """The info keys an episode record reads: what the env's reward judges against its limits
+    (``TrackMaintenanceEnv.judged_info_keys``; v0's raw keys for an env without the attribute)."""
+    from tbi_env.envs.reward import RewardFn
+
+    return dict(getattr(env.unwrapped, "judged_info_keys", RewardFn.judged_info_keys))
+
+
 _RECORD_HEAD = (
     ("policy", "str"),
     ("split", "str"),
@@ -79,12 +87,12 @@ _RECORD_HEAD = (
     ("n_passages", "int"),  # steps in the episode [-]
     ("maintenance_cost_eur", "float"),  # summed over passages [EUR]
 )
-_RECORD_TAIL = (
+_RECORD_TAIL = (  # the judged quantities: v0 raw peaks, v1 the standard metrics (judged_keys)
     ("carbody_acceleration_max", "float"),  # max over passages [m/s^2]
     ("unloading_ratio_max", "float"),  # max over passages [-]
     ("carbody_exceedances", "int"),  # passages with car body acceleration above the limit [-]
     ("unloading_exceedances", "int"),  # passages with unloading ratio above the limit [-]
-    ("wheel_jumps", "int"),  # passages in which a wheel lost contact [-]
+    ("wheel_jumps", "int"),  # passages in which the reward judges a wheel lift [-]
     ("speed_kmh", "float"),  # train speed of the first passage [km/h]
     ("actions", "str"),  # actions per passage, one digit (action code) per band, ";" between passages
 )
@@ -102,9 +110,15 @@ EpisodeRecord = make_dataclass(
     of :data:`tbi_env.envs.reward.REWARD_TERMS` (``reward_cost``, ``reward_comfort``, ``reward_safety``:
     each summed over passages [-]; the columns follow the reward's term names), ``carbody_acceleration_max``
     (max over passages [m/s^2]), ``unloading_ratio_max`` (max over passages [-]), ``carbody_exceedances``
-    / ``unloading_exceedances`` (passages above the limit), ``wheel_jumps`` (passages in which a wheel lost
-    contact), ``speed_kmh`` (first passage [km/h]) and ``actions`` (one digit, the action code, per band;
-    ``;`` between passages).
+    / ``unloading_exceedances`` (passages above the limit), ``wheel_jumps`` (passages in which the reward
+    judges a wheel lift), ``speed_kmh`` (first passage [km/h]) and ``actions`` (one digit, the action code,
+    per band; ``;`` between passages).
+
+    The peaks, exceedances and wheel jumps are of what the env's reward judges (:func:`judged_keys`). On
+    ``TrackMaintenance-v0`` these are the raw peaks and a lost contact at any sample. On
+    ``TrackMaintenance-v1`` they are the standard metrics: the Wb-weighted car body peak, the unloading ratio
+    of the 20 Hz low-passed wheel forces and ``wheel_lifted`` (a lift of at least 0.1 mm for 25 ms). The
+    field names stay v0's, so the CSV columns of both versions are the same.
 
     With ``passages > 1`` the episode has several steps: costs and reward terms are summed, the
     exceedance fields count passages.
@@ -145,7 +159,7 @@ def evaluate_policy(
     if own_env:
         env = make_eval_env(env_kwargs)
     try:
-        limits = env_limits(env)
+        limits = {**env_limits(env), "keys": judged_keys(env)}
         pname = name or getattr(policy, "name", None) or type(policy).__name__
         records = []
         for k in scenarios:
@@ -183,12 +197,13 @@ def _run_episode(policy, env, k, split, pname, limits, deterministic) -> Episode
         cost += float(info["maintenance_cost_eur"])
         for key in terms:
             terms[key] += float(info[key])
-        cb = float(info["carbody_acceleration_max"])
-        ur = float(info["unloading_ratio_max"])
+        keys = limits["keys"]
+        cb = float(info[keys["carbody_acceleration"]])
+        ur = float(info[keys["unloading_ratio"]])
         cb_max, ur_max = max(cb_max, cb), max(ur_max, ur)
         cb_ex += int(cb > limits["carbody_acceleration_limit"])
         ur_ex += int(ur > limits["unloading_ratio_limit"])
-        jumps += int(bool(info["contact_lost"]))
+        jumps += int(bool(info[keys["wheel_lift"]]))
         if n == 1:
             speed = float(info["speed_kmh"])
         acts.append("".join(str(int(a)) for a in action))

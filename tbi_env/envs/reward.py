@@ -101,6 +101,15 @@ class RewardFn:
 
     term_names: ClassVar[tuple[str, ...]] = ("cost", "comfort", "safety")
     """Names of the terms, in the order they are summed (info keys ``reward_<name>``)."""
+    judged_info_keys: ClassVar[dict[str, str]] = {
+        "carbody_acceleration": "carbody_acceleration_max",
+        "unloading_ratio": "unloading_ratio_max",
+        "wheel_lift": "contact_lost",
+    }
+    """The ``info`` keys of the quantities this reward judges against its limits: the car-body acceleration
+    [m/s²] and the unloading ratio [1] (compared with ``carbody_acceleration_limit`` and
+    ``unloading_ratio_limit``) and the wheel-lift verdict (bool). The episode records of :mod:`agents` count
+    exceedances on these. Here the raw peaks and any sample with a lost contact."""
 
     cost_scale_eur: float = 10_000.0
     comfort_weight: float = 10.0
@@ -271,10 +280,22 @@ class StandardRewardFn(RewardFn):
       ``summary["unloading_ratio_filtered_max"]``) and ``h`` the largest lift of a wheel that stayed above
       ``h_min`` for at least ``t_min`` (``summary["wheel_lift_max"]``, counted only when
       ``summary["wheel_lifted"]``) [m];
-    - ``reward_cost`` and the solver-failure terms as :class:`RewardFn`.
+    - ``reward_cost`` as :class:`RewardFn`; a solver failure gives ``reward_comfort = 0`` and
+      ``reward_safety = -k · divergence_penalty``.
 
-    The fields are :class:`RewardFn`'s (same defaults, same checks). The summary must carry the metric keys,
-    i.e. come from an env with ``metrics`` on (v1) or be extended with
+    ``k`` = ``exposure_scale`` multiplies both exposure terms (comfort and safety) and keeps their ratios
+    (v0's prices of comfort, unloading and a wheel jump relative to each other); the cost term is not
+    scaled. v0's weights were set so that neither doing nothing nor treating every band is the best policy
+    on v0's network, a run-down line whose passages exceed the limits often. On the calibrated network of v1
+    the same passage penalties are about 50 times smaller (do-nothing: -0.12 against -6.3 on v0), and with
+    ``k = 1`` doing nothing is the best action in every scenario. The default ``k = 30`` restores v0's
+    principle on the calibrated network: maintenance is then best in about a third of the scenarios, the best
+    constant action tamps the middle bands, and treating every band is worse than doing nothing
+    (``docs/environment-v1.md``, "Reward and termination"). Read ``k`` as the traffic whose exposure one
+    decision carries, in units of the passage the env simulates; ``k = 1`` gives the per-passage penalties.
+
+    The other fields are :class:`RewardFn`'s (same defaults, same checks). The summary must carry the
+    metric keys, i.e. come from an env with ``metrics`` on (v1) or be extended with
     ``tbi_env.envs.metrics.StandardMetrics()(result)``; a summary without them raises ``KeyError`` naming
     the missing keys.
     """
@@ -285,15 +306,30 @@ class StandardRewardFn(RewardFn):
         "wheel_lifted",
         "wheel_lift_max",
     )
+    judged_info_keys: ClassVar[dict[str, str]] = {
+        "carbody_acceleration": "carbody_acceleration_weighted_max",
+        "unloading_ratio": "unloading_ratio_filtered_max",
+        "wheel_lift": "wheel_lifted",
+    }
+
+    exposure_scale: float = 30.0
+    """``k``, the factor on the comfort and safety terms [1], > 0. Default 30."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        k = self.exposure_scale
+        if isinstance(k, bool) or not isinstance(k, (int, float)) or not math.isfinite(k) or k <= 0:
+            raise ValueError(f"reward_fn.exposure_scale must be a finite number > 0, got {k!r}")
 
     def __call__(
         self, summary: Mapping[str, Any] | None, cost: Mapping[str, float]
     ) -> tuple[float, dict[str, float]]:
         """Return ``(total, terms)``; ``terms`` has the keys :attr:`term_names` (python floats)."""
         c = -float(cost["maintenance_cost_eur"]) / self.cost_scale_eur
+        k = float(self.exposure_scale)
         if summary is None:
             comfort = 0.0
-            safety = -float(self.divergence_penalty)
+            safety = -k * float(self.divergence_penalty)
         else:
             missing = [k for k in self.required_keys if k not in summary]
             if missing:
@@ -310,6 +346,7 @@ class StandardRewardFn(RewardFn):
             if bool(summary["wheel_lifted"]):
                 h = max(0.0, float(summary["wheel_lift_max"]))
                 safety -= self.contact_loss_penalty * min(1.0, h / self.separation_reference_m)
+            comfort, safety = k * comfort, k * safety
         terms = {"cost": float(c), "comfort": float(comfort), "safety": float(safety)}
         total = float(sum(terms.values()))
         return total, terms

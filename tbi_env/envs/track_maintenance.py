@@ -180,6 +180,11 @@ class TrackMaintenanceEnv(gym.Env):
     With the defaults neither doing nothing nor treating everything is optimal over the scenario
     distribution; a condition-dependent policy does better (docs/environment.md, "Reward trade-off").
 
+    v1 (`StandardRewardFn`) judges the same terms on the standard metrics (`carbody_acceleration_weighted_max`,
+    `unloading_ratio_filtered_max`, `wheel_lifted` with `wheel_lift_max`) and multiplies the comfort and
+    safety terms by `exposure_scale` (default 30), which restores this trade-off on its calibrated network
+    (docs/environment-v1.md). `env.unwrapped.judged_info_keys` names the info keys the reward judges.
+
     ## Starting State
 
     `reset(seed=None, options=None)` draws a scenario. Without options, a scenario index of the
@@ -254,7 +259,7 @@ class TrackMaintenanceEnv(gym.Env):
     solver outcome: None for a failed passage, the standard metrics joined with `metrics` on),
     `reward_from_summary(summary, action)` (`(reward, terms)` exactly as `step` computes them), `residual_factor(method, wavelength_m)`, `cost_breakdown(action)`,
     `reward_terms`, `decode_observation(obs)`, `observation_scale`, `carbody_acceleration_limit`,
-    `unloading_ratio_limit`, `treated_length_m`, `irregularity_window`, `passage`.
+    `unloading_ratio_limit`, `judged_info_keys`, `treated_length_m`, `irregularity_window`, `passage`.
 
     ## Version History
 
@@ -262,6 +267,8 @@ class TrackMaintenanceEnv(gym.Env):
     - v1: metrics as the standards define them (wheel forces low-passed at 20 Hz, wheel lift by height and
       duration, EN 12299 Wb-weighted car-body acceleration) in the reward and `info`, beside the raw peaks;
       a calibrated network (scenario-set version 3, `tbi_env/presets/network-v1.toml`); same spaces.
+      Before its first release (2026-12-25), its exposure terms gained the factor `exposure_scale` = 30:
+      with v0's weights unscaled, doing nothing was the best action in every scenario.
     """  # noqa: E501 (markdown table rows are one line each)
 
     metadata = {"render_modes": ["rgb_array", "ansi"], "render_fps": 4}
@@ -539,6 +546,20 @@ class TrackMaintenanceEnv(gym.Env):
     def unloading_ratio_limit(self) -> float:
         """Unloading-ratio limit of the reward [1] (``nan`` for a custom reward without one)."""
         return float(getattr(self.reward_fn, "unloading_ratio_limit", math.nan))
+
+    @property
+    def judged_info_keys(self) -> dict[str, str]:
+        """The ``info`` keys of what the reward judges against its limits.
+
+        ``{"carbody_acceleration": ..., "unloading_ratio": ..., "wheel_lift": ...}``: the car-body
+        acceleration [m/s²] compared with :attr:`carbody_acceleration_limit`, the unloading ratio [1]
+        compared with :attr:`unloading_ratio_limit`, and the wheel-lift verdict (bool). v0 (``RewardFn``):
+        the raw peaks and ``contact_lost`` (any sample with a lost contact); v1 (``StandardRewardFn``): the
+        Wb-weighted car body peak, the 20 Hz unloading ratio and ``wheel_lifted``. A custom reward declares
+        its own with a ``judged_info_keys`` attribute, else v0's are used. The episode records of
+        ``agents`` count exceedances on these.
+        """
+        return dict(getattr(self.reward_fn, "judged_info_keys", RewardFn.judged_info_keys))
 
     @property
     def treated_length_m(self) -> float:

@@ -80,7 +80,7 @@ def test_v1__step_info_has_raw_and_filtered_metrics_and_the_reward_is_their_func
     total, t = StandardRewardFn()(info["summary"], info["cost"])
     assert total == reward and all(info[f"reward_{n}"] == v for n, v in t.items())
     a_w = info["carbody_acceleration_weighted_max"]
-    assert info["reward_comfort"] == pytest.approx(-10.0 * (a_w / 1.3) ** 2, rel=1e-12)
+    assert info["reward_comfort"] == pytest.approx(-30.0 * 10.0 * (a_w / 1.3) ** 2, rel=1e-12)  # k w_c (.)^2
 
 
 def test_v1__deterministic_per_seed_and_apart_from_v0s_scenarios():
@@ -139,19 +139,35 @@ def test_v1__arguments_and_reward_are_checked():
         TrackMaintenanceEnv(**SMALL, version=1, bands=[[0.1, 1.0], [1.0, 150.0], [150.0, 400.0]])
     with pytest.raises(KeyError, match="filtered metrics"):
         StandardRewardFn()({"carbody_acceleration_max": 0.1}, {"maintenance_cost_eur": 0.0})
-    total, terms = StandardRewardFn()(None, {"maintenance_cost_eur": 1e4})
+    total, terms = StandardRewardFn(exposure_scale=1)(None, {"maintenance_cost_eur": 1e4})
     assert terms == {"cost": -1.0, "comfort": 0.0, "safety": -25.0} and total == -26.0
+    total, terms = StandardRewardFn()(None, {"maintenance_cost_eur": 1e4})  # k = 30: failure stays worst
+    assert terms == {"cost": -1.0, "comfort": 0.0, "safety": -750.0} and total == -751.0
     s = {
         "carbody_acceleration_weighted_max": 1.3,
         "unloading_ratio_filtered_max": 0.8,
         "wheel_lifted": True,
         "wheel_lift_max": 5e-4,
     }
-    _, terms = StandardRewardFn()(s, {"maintenance_cost_eur": 0.0})
+    _, terms = StandardRewardFn(exposure_scale=1)(s, {"maintenance_cost_eur": 0.0})
     assert terms["comfort"] == -10.0 and terms["safety"] == pytest.approx(-2.0 - 5.0)
-    assert StandardRewardFn()({**s, "wheel_lifted": False}, {"maintenance_cost_eur": 0.0})[1][
+    assert StandardRewardFn(exposure_scale=1)({**s, "wheel_lifted": False}, {"maintenance_cost_eur": 0.0})[1][
         "safety"
     ] == pytest.approx(-2.0)
+    # the default k = 30 scales both exposure terms and leaves the cost
+    total, terms = StandardRewardFn()(s, {"maintenance_cost_eur": 5e3})
+    assert terms == pytest.approx({"cost": -0.5, "comfort": -300.0, "safety": -210.0}, rel=1e-12)
+    assert total == sum(terms.values())
+    assert StandardRewardFn().exposure_scale == 30.0
+    for bad in (0, -1.0, math.inf, True, "30"):
+        with pytest.raises(ValueError, match="exposure_scale"):
+            StandardRewardFn(exposure_scale=bad)
+    assert env.judged_info_keys == {
+        "carbody_acceleration": "carbody_acceleration_weighted_max",
+        "unloading_ratio": "unloading_ratio_filtered_max",
+        "wheel_lift": "wheel_lifted",
+    }
+    assert TrackMaintenanceEnv(**SMALL).judged_info_keys == RewardFn.judged_info_keys
 
 
 def test_network_preset__has_sources_and_the_documented_statistics():
@@ -212,4 +228,5 @@ def test_step_summary__scores_an_outside_solve_as_step_does(env_id):
     assert r == reward and terms == {k: info[k] for k in terms}
     assert u.step_summary(DivergenceError("diverged")) is None
     _, t_fail = u.reward_from_summary(None, ACTION)
-    assert t_fail["reward_safety"] == -u.reward_fn.divergence_penalty
+    k = getattr(u.reward_fn, "exposure_scale", 1.0)  # v1: the failure's safety term is scaled too
+    assert t_fail["reward_safety"] == -k * u.reward_fn.divergence_penalty
