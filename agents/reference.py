@@ -52,7 +52,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -522,6 +522,28 @@ def generate(
         )
 
 
+def _check_kept_records_reproduce(ref: ReferenceSet, kept, env_kwargs, log) -> None:
+    """Before extending a set made from other env sources (``generated.env_source_fingerprint``), re-run
+    one stored episode of each kept policy; raise ``ValueError`` if any no longer reproduces (a change of the
+    env's defaults would otherwise leave stale records beside new ones)."""
+    if not kept:
+        return
+    made = (ref.meta.get("generated") or {}).get("env_source_fingerprint")
+    if made == env_fingerprint():
+        return
+    log(f"reference: the env's sources changed since the set was made ({made}); spot-checking it")
+    keep = {r.policy for r in kept}
+    sub = replace(ref, records={p: v for p, v in ref.records.items() if p in keep})
+    problems = spot_check(sub, live_policies(sub, env_kwargs), n_per_policy=1, env_kwargs=env_kwargs)
+    if problems:
+        more = f"; and {len(problems) - 1} more" if len(problems) > 1 else ""
+        name = ref.path.name if ref.path is not None else "set"
+        raise ValueError(
+            f"reference: the stored {name} no longer reproduces ({problems[0]}{more}); "
+            "remove its files to regenerate it"
+        )
+
+
 def _generate(
     *,
     scenarios,
@@ -555,6 +577,7 @@ def _generate(
                 log(f"reference: the definition of {p!r} changed; recomputing it")
         oracle_results = {int(k): v for k, v in (ref.meta.get("oracle_results") or {}).items()}
         grid = ref.meta.get("grid_search")
+        _check_kept_records_reproduce(ref, kept, env_kwargs, log)
     have = {(r.policy, r.scenario) for r in kept}
     todo: dict[str, list[int]] = {}
     for p in policies:

@@ -59,6 +59,19 @@ def test_summarize__score_anchors_rates_and_cost():
     assert len(lines) == 2 + 3 and all(line.startswith("|") and line.endswith("|") for line in lines)
     assert all(line.count("|") == lines[0].count("|") for line in lines)
     assert "> 1.3 m/s²" in lines[0] and "| mid | -3.500 [" in table and "| +1.000 [+1.000, +1.000] |" in table
+    assert "| car body acc. > 1.3 m/s² | unloading ratio > 0.8 | wheel jump |" in lines[0]
+    # v1's judged quantities name the rate columns
+    from tbi_env.envs.reward import StandardRewardFn
+
+    v1 = format_table(
+        list(s.values()),
+        limits={"carbody_acceleration_limit": 1.3, "unloading_ratio_limit": 0.6},
+        judged=StandardRewardFn.judged_info_keys,
+    ).splitlines()[0]
+    assert (
+        "| car body acc. (Wb) > 1.3 m/s² | unloading ratio (20 Hz) > 0.6 | wheel lifted (height, duration) |"
+        in v1
+    )
 
 
 def test_summarize__needs_common_scenarios():

@@ -92,3 +92,30 @@ def test_grid_search_on_the_env_matches_direct_evaluation(env, fast_env_kwargs):
         search_threshold_policy(
             d["layout"], d["limits_mm"], d["methods"], env_kwargs=fast_env_kwargs, split="test"
         )
+
+
+@pytest.mark.parametrize("version", [0, 1])
+def test_records_count_what_the_reward_judges(fast_env_kwargs, version):
+    """The record's peaks, exceedances and wheel jumps read the env's judged_info_keys: the raw peaks and
+    contact_lost on v0, the Wb / 20 Hz metrics and wheel_lifted on v1, against the env's limits."""
+    limits = {"carbody_acceleration_limit": 0.01, "unloading_ratio_limit": 0.01}  # exceeded: counts of 1
+    env = make_eval_env({**fast_env_kwargs, "version": version, "reward_fn": limits})
+    try:
+        u = env.unwrapped
+        keys = u.judged_info_keys
+        assert keys["wheel_lift"] == ("contact_lost" if version == 0 else "wheel_lifted")
+        leave = baselines_from_env(env, ("do-nothing",))["do-nothing"]
+        for k in (2, 5):
+            env.reset(options={"scenario": k, "split": "validation"})
+            _, _, _, _, info = env.step(np.zeros(u.n_bands, dtype=np.int64))
+            (rec,) = evaluate_policy(leave, [k], split="validation", env=env)
+            assert rec.carbody_acceleration_max == info[keys["carbody_acceleration"]]
+            assert rec.unloading_ratio_max == info[keys["unloading_ratio"]]
+            assert rec.wheel_jumps == int(bool(info[keys["wheel_lift"]]))
+            assert rec.carbody_exceedances == int(info[keys["carbody_acceleration"]] > 0.01) == 1
+            assert rec.unloading_exceedances == int(info[keys["unloading_ratio"]] > 0.01) == 1
+            if version == 1:  # the raw peaks differ from the judged ones, so the test tells them apart
+                assert info["unloading_ratio_max"] != rec.unloading_ratio_max
+                assert info["carbody_acceleration_max"] != rec.carbody_acceleration_max
+    finally:
+        env.close()

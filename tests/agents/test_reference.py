@@ -152,6 +152,32 @@ def test_benchmark_uses_a_valid_set_and_rejects_a_stale_one(tmp_path, fast_env_k
         "threshold on test scenario 0" in p for p in stale["meta"]["reference"]["spot_check"]["problems"]
     )
     assert stale["table"] == live["table"]
+    # extending a set made from other env sources (here: none recorded) first re-runs one stored episode of
+    # each kept policy, and refuses to keep records that no longer reproduce
+    gen = dict(
+        policies=["do-nothing", "threshold", "oracle"],
+        env_kwargs=fast_env_kwargs,
+        n_workers=1,
+        cache_dir=tmp_path / "cache",
+        directory=ref_dir,
+        log=lambda m: None,
+    )
+    with pytest.raises(ValueError, match="no longer reproduces .*threshold on test scenario 0"):
+        R.generate(scenarios=[0, 1, 2, 3], oracle_scenarios=[0, 1], **gen)
+    # the untampered records of other sources pass the check and are kept; the set is extended
+    R.write_reference(
+        [r for p in ref.policies for r in ref.records[p].values()],
+        env_kwargs=fast_env_kwargs,
+        split="test",
+        policies=ref.meta["policies"],
+        oracle_results={int(k): v for k, v in ref.meta["oracle_results"].items()},
+        generated={"env_source_fingerprint": "000000000000"},
+        directory=ref_dir,
+    )
+    R.generate(scenarios=[0, 1, 2, 3], oracle_scenarios=[0, 1], **gen)
+    ext = R.load_reference(fast_env_kwargs, "test", ref_dir)
+    assert ext.scenarios("threshold") == [0, 1, 2, 3]
+    assert ext.records["threshold"][0] == ref.records["threshold"][0]
 
 
 # --------------------------------------------------------------------------------------------------
