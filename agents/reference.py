@@ -74,6 +74,7 @@ from agents.registry import (
     canonical_kwargs,
     default_policies,
     env_fingerprint,
+    fit_dir,
     fitted_policies_for,
     json_object,
     load_fitted,
@@ -175,7 +176,7 @@ def policy_definitions(
         env.close()
     out = {n: p.describe() for n, p in base.items()}
     for n, pol in fitted.items():  # defined by its parameters and the dataset it was fitted on
-        sha = ((read_fitted(n) or {}).get("dataset") or {}).get("sha256")
+        sha = ((read_fitted(n, directory=fit_dir(env_kwargs)) or {}).get("dataset") or {}).get("sha256")
         out[n] = _json_safe(pol.describe()) | {"dataset_sha256": sha}
     n_grid = DEFAULT_GRID_SCENARIOS if grid_scenarios is None else int(grid_scenarios)
     # the grid the search uses for this env's methods (the v0 DEFAULT_GRID for the default env)

@@ -26,6 +26,7 @@ __all__ = [
     "cache_key",
     "canonical_kwargs",
     "default_policies",
+    "fit_dir",
     "fitted_policies_for",
     "load_fitted",
     "env_fingerprint",
@@ -53,7 +54,9 @@ BUILTIN_POLICIES = (
 baselines, the oracle); the policies a reference set may hold."""
 
 FITTED_DIR = Path(__file__).resolve().parent / "results" / "fitted"
-"""Where the shipped fitted baselines live (one JSON per policy and the fit's ``report.json``)."""
+"""Where the shipped fitted baselines live: one fit per folder (one JSON per policy and the fit's
+``report.json``), the default env's in this folder itself and fits of other env arguments in its subfolders
+(``v1/``: ``TrackMaintenance-v1``). :func:`fit_dir` finds the one of given env arguments."""
 
 DEFAULT_N_ORACLE = 200
 """The oracle runs on the benchmark scenarios below this index by default (~10 s of solves each)."""
@@ -204,6 +207,23 @@ def _fitted_for(d: Mapping[str, Any]) -> Any:
     return (d.get("dataset") or {}).get("env_kwargs")
 
 
+def fit_dir(env_kwargs: Mapping[str, Any] | None = None, *, directory=None) -> Path:
+    """The folder of the fit for these env arguments: ``directory`` (default :data:`FITTED_DIR`) or the first
+    of its subfolders (sorted by name) whose fitted policies were fitted for ``env_kwargs``; ``directory``
+    itself where none is (the lookups then find no policy for them)."""
+    root = Path(FITTED_DIR if directory is None else directory)
+    want = canonical_kwargs(env_kwargs)
+    subs = sorted((p for p in root.iterdir() if p.is_dir()), key=lambda p: p.name) if root.is_dir() else []
+    for d in [root, *subs]:
+        for n in FITTED_POLICIES:
+            f = read_fitted(n, directory=d)
+            if f is not None:
+                if canonical_kwargs(_fitted_for(f)) == want:
+                    return d
+                break  # one fit per folder: its first policy names its env arguments
+    return root
+
+
 def fitted_policies_for(env_kwargs: Mapping[str, Any] | None = None, *, directory=None) -> tuple[str, ...]:
     """The shipped fitted baselines (:data:`FITTED_POLICIES`) fitted for these env arguments.
 
@@ -211,6 +231,7 @@ def fitted_policies_for(env_kwargs: Mapping[str, Any] | None = None, *, director
     ``dataset.env_kwargs``); for other arguments (another model, env version or reward) there is none.
     """
     want = canonical_kwargs(env_kwargs)
+    directory = fit_dir(env_kwargs, directory=directory)
     out = []
     for n in FITTED_POLICIES:
         d = read_fitted(n, directory=directory)
@@ -235,7 +256,8 @@ def attainable_reference(env_kwargs: Mapping[str, Any] | None = None, *, directo
     observation alone, and the 100 of the benchmark's second, attainable score (do-nothing 0). ``None``
     where no fitted policy exists for the env arguments.
     """
-    d = Path(FITTED_DIR if directory is None else directory)
+    d = fit_dir(env_kwargs, directory=directory)
+    directory = d
     try:
         rep = json.loads((d / "report.json").read_text())
     except (OSError, ValueError):
@@ -258,6 +280,7 @@ def load_fitted(name: str, env_kwargs: Mapping[str, Any] | None = None, *, direc
 
     if name not in FITTED_POLICIES:
         raise ValueError(f"unknown fitted policy {name!r}; valid: {', '.join(FITTED_POLICIES)}")
+    directory = fit_dir(env_kwargs, directory=directory)
     d = read_fitted(name, directory=directory)
     if d is None:
         raise ValueError(

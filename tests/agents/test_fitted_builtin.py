@@ -103,3 +103,27 @@ def test_summarize__attainable_score_anchors():
     plain = summarize_records(recs, n_resamples=300)
     assert all(x.score_attainable is None for x in plain)
     assert "att 100" not in format_table(plain, attainable="att")
+
+
+def test_fit_dir__finds_the_fit_of_other_env_arguments_in_a_subfolder(tmp_path):
+    """One fit per folder: the root's (the default env's) and a subfolder's for other env arguments; each
+    lookup takes the folder whose policies were fitted for the asked arguments."""
+    for n in (*G.FITTED_POLICIES, "report"):
+        shutil.copy(G.FITTED_DIR / f"{n}.json", tmp_path / f"{n}.json")
+    other = {"version": 1}
+    sub = tmp_path / "v1"
+    sub.mkdir()
+    for n in G.FITTED_POLICIES:
+        d = json.loads((G.FITTED_DIR / f"{n}.json").read_text())
+        d["dataset"]["env_kwargs"] = other
+        (sub / f"{n}.json").write_text(json.dumps(d))
+    (sub / "report.json").write_text(json.dumps({"observation_limited_reference": {"best": "best-constant"}}))
+    assert G.fit_dir(directory=tmp_path) == tmp_path
+    assert G.fit_dir(other, directory=tmp_path) == sub
+    assert G.fit_dir({"model": "small"}, directory=tmp_path) == tmp_path  # none: the root, no policy
+    assert G.fitted_policies_for(other, directory=tmp_path) == G.FITTED_POLICIES
+    assert G.fitted_policies_for({"model": "small"}, directory=tmp_path) == ()
+    assert G.attainable_reference(other, directory=tmp_path) == "best-constant"
+    assert G.attainable_reference(directory=tmp_path) == G.attainable_reference()
+    with pytest.raises(ValueError, match="fitted for env_kwargs"):
+        G.load_fitted("best-constant", {"model": "small"}, directory=tmp_path)
