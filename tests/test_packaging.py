@@ -189,6 +189,13 @@ def test_wheel__contents_and_metadata(tmp_path):
     assert "tbi_env/py.typed" in names
     for preset in (ROOT / "tbi_env" / "presets").glob("*.toml"):
         assert f"tbi_env/presets/{preset.name}" in names
+    # the committed reference sets and every shipped fit (agents/results/fitted and its subfolders)
+    shipped = [
+        p for p in (ROOT / "agents" / "results").rglob("*") if p.is_file() and "__pycache__" not in str(p)
+    ]
+    assert any(p.parent.name == "fitted" for p in shipped)
+    for p in shipped:
+        assert p.relative_to(ROOT).as_posix() in names, p
     assert not any("__pycache__" in n or n.endswith((".nbi", ".nbc")) for n in names)
     assert meta["Version"] == tbi_env.__version__
     requires = meta.get_all("Requires-Dist")
