@@ -291,8 +291,9 @@ class StandardRewardFn(RewardFn):
     ``k = 1`` doing nothing is the best action in every scenario. The default ``k = 30`` restores v0's
     principle on the calibrated network: maintenance is then best in about a third of the scenarios, the best
     constant action tamps the middle bands, and treating every band is worse than doing nothing
-    (``docs/environment-v1.md``, "The scale of the exposure terms"). Read ``k`` as the traffic whose exposure one
-    decision carries, in units of the passage the env simulates; ``k = 1`` gives the per-passage penalties.
+    (``docs/environment-v1.md``, "The scale of the exposure terms"). Read ``k`` as the traffic whose
+    exposure one decision carries, in units of the passage the env simulates; ``k = 1`` gives the
+    per-passage penalties.
 
     The other fields are :class:`RewardFn`'s (same defaults, same checks). The summary must carry the
     metric keys, i.e. come from an env with ``metrics`` on (v1) or be extended with
