@@ -77,6 +77,7 @@ from agents.registry import (
     json_object,
     parse_scenarios,
     ranges_text,
+    scenario_set_version,
 )
 from agents.stats import ConfidenceInterval, iqm_ci, mean_ci, paired_bootstrap_ci, paired_difference_ci
 
@@ -755,7 +756,6 @@ def _evaluate_and_write(
 ) -> dict[str, Any]:
     """The benchmark once its inputs are checked (:func:`run_benchmark`): evaluate, aggregate, write."""
     from agents.model_files import atomic_path, atomic_write_text
-    from tbi_env.envs import scenarios as sc
 
     want = {p: list(oracle_scenarios if p == "oracle" else scenarios) for p in names}
     stored: dict[str, list[EpisodeRecord]] = {}
@@ -866,7 +866,7 @@ def _evaluate_and_write(
         "split": split,
         "scenarios": ranges_text(scenarios),
         "oracle_scenarios": ranges_text(oracle_scenarios) if "oracle" in names else None,
-        "scenario_set_version": sc.SCENARIO_SET_VERSION,
+        "scenario_set_version": scenario_set_version(env_kwargs),
         "env_source_fingerprint": env_fingerprint(),
         "limits": limits,
         "judged_info_keys": dict(judged or {}),

@@ -495,6 +495,7 @@ def generate_dataset(
         actions = O.all_actions(int(env.unwrapped.n_bands), n_choices)
         term_names = tuple(env.unwrapped.reward_terms)
         n_obs = int(env.observation_space.shape[0])
+        scenario_set_version = int(env.unwrapped.scenario_set_version)
     finally:
         env.close()
     settings = {
@@ -502,7 +503,7 @@ def generate_dataset(
         "env_id": ENV_ID,
         "env_kwargs": env_kwargs,
         "env_fingerprint": env_fingerprint(),
-        "scenario_set_version": sc.SCENARIO_SET_VERSION,
+        "scenario_set_version": int(scenario_set_version),
         "oracle_version": O.ORACLE_VERSION,
         "split": split,
         "max_full_solves": int(max_full_solves),

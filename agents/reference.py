@@ -81,6 +81,7 @@ from agents.registry import (
     parse_scenarios,
     ranges_text,
     read_fitted,
+    scenario_set_version,
 )
 
 __all__ = [
@@ -124,23 +125,22 @@ _EXACT_FIELDS = (
 
 def _same_set(meta: Mapping[str, Any], env_kwargs: Mapping[str, Any] | None, split: str) -> bool:
     """Whether metadata (of a reference set or a benchmark run) is for these env kwargs and split and the
-    current scenario-set version."""
-    from tbi_env.envs import scenarios as sc
-
+    current scenario-set version of their env."""
     return (
         canonical_kwargs(meta.get("env_kwargs")) == canonical_kwargs(env_kwargs)
         and meta.get("split") == split
-        and int(meta.get("scenario_set_version", -1)) == sc.SCENARIO_SET_VERSION
+        and int(meta.get("scenario_set_version", -1)) == scenario_set_version(env_kwargs)
     )
 
 
 def reference_stem(env_kwargs: Mapping[str, Any] | None = None, split: str = "test") -> str:
-    """File stem of the reference set of ``(env_kwargs, split)`` for the current scenario-set version."""
+    """File stem of the reference set of ``(env_kwargs, split)`` for the current scenario-set version of
+    their env (:func:`agents.registry.scenario_set_version`)."""
     from tbi_env.envs import scenarios as sc
 
     sc.n_scenarios(split)  # validates the split
     key = hashlib.sha256(canonical_kwargs(env_kwargs).encode()).hexdigest()[:10]
-    return f"{split}_v{sc.SCENARIO_SET_VERSION}_{key}"
+    return f"{split}_v{scenario_set_version(env_kwargs)}_{key}"
 
 
 def _json_safe(x):
@@ -274,7 +274,6 @@ def write_reference(
     directory=None,
 ) -> Path:
     """Write a reference set (CSV.gz + JSON); returns the CSV path. Records are sorted by policy, scenario."""
-    from tbi_env.envs import scenarios as sc
 
     d = REFERENCE_DIR if directory is None else Path(directory)
     d.mkdir(parents=True, exist_ok=True)
@@ -293,7 +292,7 @@ def write_reference(
         "env_id": "tbi_env/TrackMaintenance-v0",
         "env_kwargs": dict(env_kwargs or {}),
         "split": split,
-        "scenario_set_version": sc.SCENARIO_SET_VERSION,
+        "scenario_set_version": scenario_set_version(env_kwargs),
         "scenarios": {
             p: ranges_text(sorted({r.scenario for r in recs if r.policy == p}))
             for p in order

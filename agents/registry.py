@@ -7,6 +7,7 @@ reference set); neither imports the other back, so there is no import cycle.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 from collections.abc import Mapping, Sequence
@@ -34,6 +35,7 @@ __all__ = [
     "parse_scenarios",
     "ranges_text",
     "read_fitted",
+    "scenario_set_version",
 ]
 
 FITTED_POLICIES = ("best-constant", "ridge-greedy", "threshold-fitted")
@@ -165,16 +167,31 @@ def env_fingerprint() -> str:
     return h.hexdigest()[:12]
 
 
+def scenario_set_version(env_kwargs: Mapping[str, Any] | None = None) -> int:
+    """The scenario-set version of the env these arguments make (``TrackMaintenanceEnv.scenario_set_version``:
+    2 for v0's scenarios, 3 for v1's calibrated network); recorded in reference sets, benchmark summaries and
+    full-feedback sidecars, and part of the reference sets' file names."""
+    return _scenario_set_version(canonical_kwargs(env_kwargs))
+
+
+@functools.lru_cache(maxsize=64)
+def _scenario_set_version(canonical: str) -> int:
+    env = make_eval_env(json.loads(canonical))
+    try:
+        return int(env.unwrapped.scenario_set_version)
+    finally:
+        env.close()
+
+
 def cache_key(env_kwargs: Mapping[str, Any]) -> str:
     import hashlib
 
     from agents.oracle import ORACLE_VERSION
-    from tbi_env.envs import scenarios as sc
 
     blob = json.dumps(
         {
             "env_kwargs": dict(env_kwargs),
-            "scenario_set": sc.SCENARIO_SET_VERSION,
+            "scenario_set": scenario_set_version(env_kwargs),
             "source": env_fingerprint(),
             "oracle": ORACLE_VERSION,
         },

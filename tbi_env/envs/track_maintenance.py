@@ -259,7 +259,7 @@ class TrackMaintenanceEnv(gym.Env):
     solver outcome: None for a failed passage, the standard metrics joined with `metrics` on),
     `reward_from_summary(summary, action)` (`(reward, terms)` exactly as `step` computes them), `residual_factor(method, wavelength_m)`, `cost_breakdown(action)`,
     `reward_terms`, `decode_observation(obs)`, `observation_scale`, `carbody_acceleration_limit`,
-    `unloading_ratio_limit`, `judged_info_keys`, `treated_length_m`, `irregularity_window`, `passage`.
+    `unloading_ratio_limit`, `judged_info_keys`, `scenario_set_version`, `treated_length_m`, `irregularity_window`, `passage`.
 
     ## Version History
 
@@ -546,6 +546,12 @@ class TrackMaintenanceEnv(gym.Env):
     def unloading_ratio_limit(self) -> float:
         """Unloading-ratio limit of the reward [1] (``nan`` for a custom reward without one)."""
         return float(getattr(self.reward_fn, "unloading_ratio_limit", math.nan))
+
+    @property
+    def scenario_set_version(self) -> int:
+        """Version of the scenario set this env draws from (v0: 2; v1: its network's, 3); part of every
+        scenario's seed, so two envs of different versions never share a scenario."""
+        return int(self._scenario_version)
 
     @property
     def judged_info_keys(self) -> dict[str, str]:

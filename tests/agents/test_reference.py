@@ -249,3 +249,16 @@ def test_committed_set__oracle_search_reproduces_a_stored_choice(committed):
         env.close()
     assert "".join(str(int(a)) for a in found.action) == committed.records["oracle"][k].actions
     assert found.reward == pytest.approx(committed.records["oracle"][k].episode_return, rel=1e-9)
+
+
+def test_scenario_set_version__is_the_envs_own_in_names_and_metadata():
+    """v1 draws from scenario-set version 3 (its network): the reference set's name and metadata say so, and
+    a set recorded under another version is not the set of these env arguments."""
+    from agents.registry import scenario_set_version
+
+    assert scenario_set_version() == 2 and scenario_set_version({"version": 1}) == 3
+    assert R.reference_stem().startswith("test_v2_")
+    assert R.reference_stem({"version": 1}).startswith("test_v3_")
+    meta = {"env_kwargs": {"version": 1}, "split": "test", "scenario_set_version": 3}
+    assert R._same_set(meta, {"version": 1}, "test")
+    assert not R._same_set({**meta, "scenario_set_version": 2}, {"version": 1}, "test")
