@@ -98,9 +98,7 @@ def test_benchmark_uses_a_valid_set_and_rejects_a_stale_one(tmp_path, fast_env_k
     """A generated set gives the same table as a live run; a tampered record fails the spot check and the
     benchmark falls back to live evaluation (same table again)."""
     ref_dir = tmp_path / "ref"
-    R.generate(
-        scenarios=[0, 1, 2],
-        oracle_scenarios=[0, 1],
+    gen = dict(
         policies=["do-nothing", "threshold", "oracle"],
         env_kwargs=fast_env_kwargs,
         n_workers=1,
@@ -108,6 +106,7 @@ def test_benchmark_uses_a_valid_set_and_rejects_a_stale_one(tmp_path, fast_env_k
         directory=ref_dir,
         log=lambda m: None,
     )
+    R.generate(scenarios=[0, 1, 2], oracle_scenarios=[0, 1], **gen)
     ref = R.load_reference(fast_env_kwargs, "test", ref_dir)
     assert ref.scenarios("do-nothing") == [0, 1, 2] and ref.scenarios("oracle") == [0, 1]
     assert set(ref.meta["oracle_results"]) == {"0", "1"}
@@ -154,14 +153,6 @@ def test_benchmark_uses_a_valid_set_and_rejects_a_stale_one(tmp_path, fast_env_k
     assert stale["table"] == live["table"]
     # extending a set made from other env sources (here: none recorded) first re-runs one stored episode of
     # each kept policy, and refuses to keep records that no longer reproduce
-    gen = dict(
-        policies=["do-nothing", "threshold", "oracle"],
-        env_kwargs=fast_env_kwargs,
-        n_workers=1,
-        cache_dir=tmp_path / "cache",
-        directory=ref_dir,
-        log=lambda m: None,
-    )
     with pytest.raises(ValueError, match="no longer reproduces .*threshold on test scenario 0"):
         R.generate(scenarios=[0, 1, 2, 3], oracle_scenarios=[0, 1], **gen)
     # the untampered records of other sources pass the check and are kept; the set is extended
