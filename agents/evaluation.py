@@ -181,6 +181,7 @@ def _run_episode(policy, env, k, split, pname, limits, deterministic) -> Episode
     n = cb_ex = ur_ex = jumps = 0
     speed = math.nan
     acts = []
+    keys = limits["keys"]  # the info keys the reward judges (judged_keys)
     done = False
     while not done:
         if hasattr(policy, "observe_env"):
@@ -197,7 +198,6 @@ def _run_episode(policy, env, k, split, pname, limits, deterministic) -> Episode
         cost += float(info["maintenance_cost_eur"])
         for key in terms:
             terms[key] += float(info[key])
-        keys = limits["keys"]
         cb = float(info[keys["carbody_acceleration"]])
         ur = float(info[keys["unloading_ratio"]])
         cb_max, ur_max = max(cb_max, cb), max(ur_max, ur)

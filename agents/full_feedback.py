@@ -503,7 +503,7 @@ def generate_dataset(
         "env_id": ENV_ID,
         "env_kwargs": env_kwargs,
         "env_fingerprint": env_fingerprint(),
-        "scenario_set_version": int(scenario_set_version),
+        "scenario_set_version": scenario_set_version,
         "oracle_version": O.ORACLE_VERSION,
         "split": split,
         "max_full_solves": int(max_full_solves),

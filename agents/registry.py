@@ -274,7 +274,6 @@ def attainable_reference(env_kwargs: Mapping[str, Any] | None = None, *, directo
     where no fitted policy exists for the env arguments.
     """
     d = fit_dir(env_kwargs, directory=directory)
-    directory = d
     try:
         rep = json.loads((d / "report.json").read_text())
     except (OSError, ValueError):
