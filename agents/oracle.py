@@ -136,7 +136,7 @@ class BandResponses:
     static_on : np.ndarray
         (n_on,) static wheel load of each on-bridge contact-force entry [N].
     n_linear_solves : int
-        Linear solves made.
+        Linear solves made (a treatment that changes nothing is not solved: see :func:`band_responses`).
     histories : dict
         Full linear histories needed by :func:`tbi_env.physics.results.summarize` for R(0) and every
         (b, m) (keys ``(b, m)`` and ``"base"``), to summarise chosen actions exactly.
@@ -189,12 +189,21 @@ def _solve_all(
     those of the single-passage :func:`tbi_env.simulate`, bit for bit.
     """
     from tbi_env import simulate_batch
+    from tbi_env.physics.batched import LANES
 
     if not profiles:
         return []
-    return simulate_batch(
-        [{"irregularity": p} for p in profiles], n_threads=n_threads, errors="return", **kw, **extra
-    )
+    passages = [{"irregularity": p} for p in profiles]
+    # full lane groups on the lane kernel, the remainder one by one: a lane group of fewer passages costs
+    # nearly what a full one does (bench/batch.py); the bits are the same either way
+    n_lanes = (len(passages) // LANES) * LANES if len(passages) >= LANES * (n_threads or 1) else 0
+    out: list = []
+    for part, grouping in ((passages[:n_lanes], "lanes"), (passages[n_lanes:], "auto")):
+        if part:
+            out += simulate_batch(
+                part, n_threads=n_threads, errors="return", grouping=grouping, **kw, **extra
+            )
+    return out
 
 
 def _ok(res):
@@ -211,14 +220,16 @@ def _profile_like(p, r):
 def band_responses(
     env, *, keep_histories: bool = False, n_threads: int | None = 1, off_bridge: bool = False
 ) -> BandResponses:
-    """Linear responses of the untreated track and of every band's treatment (``2 + (K - 1) n`` solves).
+    """Linear responses of the untreated track and of every band's treatment (at most ``2 + (K - 1) n``
+    solves).
 
     With ``L(r) = R(r) - R(0)`` the (linear) response to an irregularity ``r`` without the smooth-track part,
     the response to action ``a`` is ``R(r) + sum_{b: a_b != 0} L(c_{b,a_b} - c_{b,0})``, where ``r`` is the
     untreated (anti-aliased) profile ``sum_b c_{b,0}`` and ``c_{b,m}`` the band components of
     ``env.unwrapped.band_component(b, m)``. Solves: ``R(0)``, ``R(r)`` and ``R(c_{b,m} - c_{b,0})`` for
-    every method code ``m`` (1 .. K - 1, ``K`` from the action space). ``base`` holds ``R(r)``;
-    ``delta[b, 0] = 0``.
+    every method code ``m`` (1 .. K - 1, ``K`` from the action space) whose ``c_{b,m} - c_{b,0}`` is not
+    all zero (a band at its quality floor, or not resolved at the speed: its ``delta`` is exactly 0, what its
+    solve would give, bit for bit). ``base`` holds ``R(r)``; ``delta[b, 0] = 0``.
 
     ``env`` must have been reset to the scenario. ``keep_histories`` keeps every full history (for
     :func:`superposed_summary`); ``off_bridge`` keeps the off-bridge contact forces (``off_base``,
@@ -235,11 +246,18 @@ def band_responses(
     proto = comps[0][0]
     zero = _profile_like(proto, np.zeros_like(proto.r))
     untreated = _profile_like(proto, np.sum([comps[b][0].r for b in range(nb)], axis=0))
-    # all 2 + (k - 1) n linear solves are independent (same model, speed and dt): one batch
+    # the 2 + (k - 1) n linear solves are independent (same model, speed and dt): one batch. A treatment
+    # that changes nothing (a band at its quality floor, or not resolved at this speed) has an all-zero
+    # difference profile, whose response is R(0) itself: it is not solved (its delta is exactly 0, as the
+    # solve gave)
     removed = [(b, m) for b in range(nb) for m in range(1, k)]
-    profiles = [zero, untreated] + [_profile_like(proto, comps[b][m].r - comps[b][0].r) for b, m in removed]
+    diffs = [comps[b][m].r - comps[b][0].r for b, m in removed]
+    solved = [i for i, d in enumerate(diffs) if np.any(d != 0.0)]
+    profiles = [zero, untreated] + [_profile_like(proto, diffs[i]) for i in solved]
     results = _solve_all(kw, profiles, contact_loss=False, n_threads=n_threads)
     res0, res_r = _ok(results[0]), _ok(results[1])
+    by_removed = dict.fromkeys(range(len(removed)), res0)
+    by_removed.update(zip(solved, results[2:], strict=True))
     cv = res0.carbody_acceleration.shape[1] // 2  # central vehicle, as summarize()
     on = np.asarray(res0.on_bridge, dtype=bool)
     static_on = np.broadcast_to(np.asarray(res0.static_wheel_loads, dtype=float)[None, :], on.shape)[on]
@@ -290,9 +308,9 @@ def band_responses(
     if keep_histories:
         for b in range(nb):
             hists[(b, 0)] = {k: np.zeros_like(h0[k]) for k in _HIST_KEYS}
-    for (b, m), res in zip(removed, results[2:], strict=True):
-        res = _ok(res)  # in solve order: the first failure is the one the sequential loop raised
-        n_solves += 1
+    for i, (b, m) in enumerate(removed):
+        res = _ok(by_removed[i])  # in solve order: the first failure is the one the sequential loop raised
+        n_solves += res is not res0
         check(res)
         delta[b, m] = vec(res) - v0
         if vec_f is not None:

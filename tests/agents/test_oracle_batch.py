@@ -67,10 +67,13 @@ def env(fast_env_kwargs):
     e.close()
 
 
-def test_band_responses__batch_equals_one_solve_after_the_other(env):
+@pytest.mark.parametrize(("k", "n_unchanged"), [(3, 0), (0, 2)])
+def test_band_responses__batch_equals_one_solve_after_the_other(env, k, n_unchanged):
+    """Every delta equals its own solve; validation scenario 0 has a band at its quality floor, whose two
+    treatments change nothing and are not solved (their deltas are still those of the solve: 0)."""
     from tbi_env import simulate
 
-    env.reset(options={"scenario": 3, "split": "validation"})
+    env.reset(options={"scenario": k, "split": "validation"})
     u = env.unwrapped
     br = band_responses(env, keep_histories=True)
     kw = _passage_kwargs(env)
@@ -88,11 +91,14 @@ def test_band_responses__batch_equals_one_solve_after_the_other(env):
     v0 = solve(np.zeros_like(proto.r))
     untreated = np.sum([u.band_component(b, 0).r for b in range(nb)], axis=0)
     np.testing.assert_array_equal(br.base, solve(untreated))
+    n_changing = 0  # treatments that change the band's profile (the others are not solved: delta 0)
     for b in range(nb):
         for m in (1, 2):
-            d = solve(u.band_component(b, m).r - u.band_component(b, 0).r) - v0
-            np.testing.assert_array_equal(br.delta[b, m], d)
-    assert br.n_linear_solves == 2 + 2 * nb
+            diff = u.band_component(b, m).r - u.band_component(b, 0).r
+            n_changing += bool(np.any(diff != 0.0))
+            np.testing.assert_array_equal(br.delta[b, m], solve(diff) - v0)
+    assert n_changing == 2 * nb - n_unchanged  # the scenario exercises what it is meant to
+    assert br.n_linear_solves == 2 + n_changing
 
 
 @pytest.mark.parametrize(("k", "cap"), [(0, 64), (0, 5), (3, 64)])
