@@ -1,6 +1,6 @@
 """Full-feedback data: the reward of *every* action of a scenario, from the oracle's search.
 
-The oracle (:mod:`agents.oracle`) screens all ``K**n`` actions of a scenario by superposition of
+The oracle (:mod:`agents.oracle`) screens all ``K**n`` actions of a scenario by superposition of at most
 ``2 + (K - 1) n`` linear solves, then fully solves the contact-losing actions that could still win. That
 search already knows, for every action, either its exact reward, a proven upper bound, or a full nonlinear
 solve. :func:`full_feedback` returns all of it for one scenario (the same code path as

@@ -7,8 +7,10 @@ system** instead:
 
 1. Linear solves (``simulate(..., contact_loss=False)``, same model, speed and time step as the env's
    passage): the smooth track ``R(0)``, the untreated track ``R(r)`` and, for every band ``b`` and method
-   ``m`` (every code but leave), the part the method removes, ``R(c_{b,m} - c_{b,0})`` — ``2 + (K - 1) n``
-   solves (18 for 8 bands and two methods, run as one :func:`tbi_env.simulate_batch` call). The treated
+   ``m`` (every code but leave), the part the method removes, ``R(c_{b,m} - c_{b,0})`` — at most
+   ``2 + (K - 1) n`` solves (18 for 8 bands and two methods, run as one :func:`tbi_env.simulate_batch`
+   call; a treatment that changes nothing, a band at its quality floor or one the speed does not resolve,
+   has the response 0 and is not solved). The treated
    profile of an action ``a`` is ``sum_b c_{b,a_b}``, so by linearity its
    response is ``R(r) + sum_{b: a_b != 0} [R(c_{b,a_b} - c_{b,0}) - R(0)]`` exactly (cubic-spline sampling
    of the irregularity at the wheels, the Newmark step and the initial static equilibrium are all linear
