@@ -220,7 +220,12 @@ def _profile_like(p, r):
 
 
 def band_responses(
-    env, *, keep_histories: bool = False, n_threads: int | None = 1, off_bridge: bool = False
+    env,
+    *,
+    keep_histories: bool = False,
+    n_threads: int | None = 1,
+    off_bridge: bool = False,
+    skip_unchanged: bool = True,
 ) -> BandResponses:
     """Linear responses of the untreated track and of every band's treatment (at most ``2 + (K - 1) n``
     solves).
@@ -238,7 +243,8 @@ def band_responses(
     ``off_delta``, for :func:`contact_lost_off_bridge`). The solves run in one
     :func:`tbi_env.simulate_batch` call on ``n_threads`` threads (None: the machine's cores); the results
     do not depend on it. A failing solve raises as the sequential loop did: the first failure (or
-    mismatching time grid) in solve order.
+    mismatching time grid) in solve order. ``skip_unchanged=False`` solves the treatments that change
+    nothing as well (the same responses, bit for bit: for tests and ``bench/oracle.py``).
     """
     u = env.unwrapped
     kw = _passage_kwargs(env)
@@ -254,7 +260,7 @@ def band_responses(
     # solve gave)
     removed = [(b, m) for b in range(nb) for m in range(1, k)]
     diffs = [comps[b][m].r - comps[b][0].r for b, m in removed]
-    solved = [i for i, d in enumerate(diffs) if np.any(d != 0.0)]
+    solved = [i for i, d in enumerate(diffs) if not skip_unchanged or np.any(d != 0.0)]
     profiles = [zero, untreated] + [_profile_like(proto, diffs[i]) for i in solved]
     results = _solve_all(kw, profiles, contact_loss=False, n_threads=n_threads)
     res0, res_r = _ok(results[0]), _ok(results[1])

@@ -78,3 +78,33 @@ def test_search__v1_rewards_are_env_step_rewards(env, k):
     assert res.reward == r_best
     if res.proven:
         assert res.reward >= max(_step(env, k, a)[0] for a in s.actions) - 1e-9
+
+
+@pytest.mark.parametrize(("k", "n_unchanged"), [(9, 2), (1, 4)])
+def test_band_responses__unchanged_treatments_are_skipped_with_the_same_bits(env, k, n_unchanged):
+    """Train scenario 9 has one band at its quality floor, 1 both: their treatments change nothing and are
+    not solved; every response (raw, filtered, off the bridge, the histories) is byte-identical to the one
+    that solves them."""
+    env.reset(options={"scenario": k, "split": SPLIT})
+    u = env.unwrapped
+    unchanged = sum(
+        not np.any(u.band_component(b, m).r != u.band_component(b, 0).r)
+        for b in range(u.n_bands)
+        for m in (1, 2)
+    )
+    assert unchanged == n_unchanged  # the scenario exercises what it is meant to
+    fast = band_responses(env, keep_histories=True, off_bridge=True)
+    full = band_responses(env, keep_histories=True, off_bridge=True, skip_unchanged=False)
+    assert full.n_linear_solves == 2 + 2 * u.n_bands
+    assert fast.n_linear_solves == full.n_linear_solves - n_unchanged
+    for a, b in ((fast, full), (fast.filtered, full.filtered)):
+        for name in ("base", "delta", "static_on"):
+            assert getattr(a, name).tobytes() == getattr(b, name).tobytes(), name
+    assert fast.off_base.tobytes() == full.off_base.tobytes()
+    assert fast.off_delta.tobytes() == full.off_delta.tobytes()
+    assert fast.histories.keys() == full.histories.keys()
+    for key, h in full.histories.items():
+        if isinstance(h, dict):
+            for name, v in h.items():
+                assert np.asarray(fast.histories[key][name]).tobytes() == np.asarray(v).tobytes(), (key, name)
+    assert _search(env).n_linear_solves == fast.n_linear_solves  # the search reports the solves it made
