@@ -318,7 +318,11 @@ def band_responses(
             hists[(b, 0)] = {k: np.zeros_like(h0[k]) for k in _HIST_KEYS}
     for i, (b, m) in enumerate(removed):
         res = _ok(by_removed[i])  # in solve order: the first failure is the one the sequential loop raised
-        n_solves += res is not res0
+        if res is res0:  # not solved: every difference stays exactly 0 (+0.0, as x - x gives)
+            if keep_histories:
+                hists[(b, m)] = {k: np.zeros_like(h0[k]) for k in _HIST_KEYS}
+            continue
+        n_solves += 1
         check(res)
         delta[b, m] = vec(res) - v0
         if vec_f is not None:
