@@ -264,8 +264,7 @@ def band_responses(
     profiles = [zero, untreated] + [_profile_like(proto, diffs[i]) for i in solved]
     results = _solve_all(kw, profiles, contact_loss=False, n_threads=n_threads)
     res0, res_r = _ok(results[0]), _ok(results[1])
-    by_removed = dict.fromkeys(range(len(removed)), res0)
-    by_removed.update(zip(solved, results[2:], strict=True))
+    solves_of = dict(zip(solved, results[2:], strict=True))  # {index in removed: its solve}
     cv = res0.carbody_acceleration.shape[1] // 2  # central vehicle, as summarize()
     on = np.asarray(res0.on_bridge, dtype=bool)
     static_on = np.broadcast_to(np.asarray(res0.static_wheel_loads, dtype=float)[None, :], on.shape)[on]
@@ -317,11 +316,11 @@ def band_responses(
         for b in range(nb):
             hists[(b, 0)] = {k: np.zeros_like(h0[k]) for k in _HIST_KEYS}
     for i, (b, m) in enumerate(removed):
-        res = _ok(by_removed[i])  # in solve order: the first failure is the one the sequential loop raised
-        if res is res0:  # not solved: every difference stays exactly 0 (+0.0, as x - x gives)
+        if i not in solves_of:  # not solved: every difference stays exactly 0 (+0.0, as x - x gives)
             if keep_histories:
                 hists[(b, m)] = {k: np.zeros_like(h0[k]) for k in _HIST_KEYS}
             continue
+        res = _ok(solves_of[i])  # in solve order: the first failure is the one the sequential loop raised
         n_solves += 1
         check(res)
         delta[b, m] = vec(res) - v0

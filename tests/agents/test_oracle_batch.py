@@ -4,6 +4,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from _oracle_helpers import n_changing_treatments
 
 from agents.evaluation import make_eval_env
 from agents.oracle import _passage_kwargs, band_responses, oracle_search, select_best, superposition_check
@@ -91,12 +92,11 @@ def test_band_responses__batch_equals_one_solve_after_the_other(env, k, n_unchan
     v0 = solve(np.zeros_like(proto.r))
     untreated = np.sum([u.band_component(b, 0).r for b in range(nb)], axis=0)
     np.testing.assert_array_equal(br.base, solve(untreated))
-    n_changing = 0  # treatments that change the band's profile (the others are not solved: delta 0)
     for b in range(nb):
         for m in (1, 2):
-            diff = u.band_component(b, m).r - u.band_component(b, 0).r
-            n_changing += bool(np.any(diff != 0.0))
-            np.testing.assert_array_equal(br.delta[b, m], solve(diff) - v0)
+            d = solve(u.band_component(b, m).r - u.band_component(b, 0).r) - v0
+            np.testing.assert_array_equal(br.delta[b, m], d)
+    n_changing = n_changing_treatments(env)  # the others are not solved (delta 0, checked above)
     assert n_changing == 2 * nb - n_unchanged  # the scenario exercises what it is meant to
     assert br.n_linear_solves == 2 + n_changing
 

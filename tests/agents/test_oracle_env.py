@@ -4,6 +4,7 @@ import itertools
 
 import numpy as np
 import pytest
+from _oracle_helpers import n_changing_treatments
 
 from agents.evaluation import make_eval_env
 from agents.oracle import band_responses, oracle_search, screen_actions, superposed_summary
@@ -33,17 +34,7 @@ def test_oracle__equals_brute_force_over_all_9_actions(env, k):
     best = max(brute, key=lambda a: brute[a][0])
     assert res.action == best
     assert res.reward == brute[best][0]  # the same solve as env.step, bit for bit
-    assert res.proven and res.n_candidates == 9 and res.n_linear_solves == 2 + _n_changing(env)
-
-
-def _n_changing(env) -> int:
-    """Treatments (band, method) that change the band's profile: the linear solves besides R(0), R(r)."""
-    u = env.unwrapped
-    return sum(
-        bool(np.any(u.band_component(b, m).r != u.band_component(b, 0).r))
-        for b in range(u.n_bands)
-        for m in (1, 2)
-    )
+    assert res.proven and res.n_candidates == 9 and res.n_linear_solves == 2 + n_changing_treatments(env)
 
 
 def test_superposition__matches_full_solves_where_contact_is_kept(env):

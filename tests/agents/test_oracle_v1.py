@@ -5,6 +5,7 @@ contact-losing ones are bounded by their cost term; the chosen action's reward i
 import gymnasium as gym
 import numpy as np
 import pytest
+from _oracle_helpers import n_changing_treatments
 
 import tbi_env  # noqa: F401  (registration)
 from agents.oracle import _search, band_responses, oracle_search, screen_actions
@@ -87,12 +88,9 @@ def test_band_responses__unchanged_treatments_are_skipped_with_the_same_bits(env
     that solves them."""
     env.reset(options={"scenario": k, "split": SPLIT})
     u = env.unwrapped
-    unchanged = sum(
-        not np.any(u.band_component(b, m).r != u.band_component(b, 0).r)
-        for b in range(u.n_bands)
-        for m in (1, 2)
-    )
-    assert unchanged == n_unchanged  # the scenario exercises what it is meant to
+    assert (
+        2 * u.n_bands - n_changing_treatments(env) == n_unchanged
+    )  # the scenario exercises what it is meant to
     fast = band_responses(env, keep_histories=True, off_bridge=True)
     full = band_responses(env, keep_histories=True, off_bridge=True, skip_unchanged=False)
     assert full.n_linear_solves == 2 + 2 * u.n_bands

@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 import pytest
+from _oracle_helpers import n_changing_treatments
 
 from agents.baselines import (
     ObservationLayout,
@@ -81,13 +82,7 @@ def test_oracle__equals_brute_force_over_all_16_actions(two_band_env_kwargs):
             brute[a] = r
         env.reset(options={"scenario": 0, "split": "validation"})
         br = band_responses(env)
-        u = env.unwrapped
-        n_changing = sum(  # treatments that change the band's profile (the others are not solved)
-            bool(np.any(u.band_component(b, m).r != u.band_component(b, 0).r))
-            for b in range(2)
-            for m in (1, 2, 3)
-        )
-        assert br.delta.shape[:2] == (2, 4) and br.n_linear_solves == 2 + n_changing
+        assert br.delta.shape[:2] == (2, 4) and br.n_linear_solves == 2 + n_changing_treatments(env)
         res = oracle_search(env)
         best = max(brute, key=brute.get)
         assert res.action == best and res.reward == brute[best]  # the same solve as env.step, bit for bit
