@@ -66,7 +66,9 @@ The sidecar ``<name>.json`` records the env id and kwargs, the env source finger
 generating command line, the scenarios and the sha256 of the ``.npz``; :func:`load_dataset` verifies the
 checksum. The ``.npz`` bytes do not depend on the number of workers or the completion order (fixed array
 order, fixed zip timestamps). A run writes each finished scenario to ``<name>.parts/`` and a rerun with
-the same arguments resumes from it (the folder is removed once the dataset is written).
+the same arguments resumes from it (the folder is removed once the dataset is written). Each invocation
+keeps a record there, rewritten after every scenario (what it computed, how long it had run), so the
+sidecar's ``runs`` list every invocation, killed ones included.
 
 Command line::
 
@@ -459,6 +461,7 @@ def generate_dataset(
     """
     import tbi_env
     from agents.evaluation import make_eval_env
+    from agents.model_files import atomic_write_text
     from agents.registry import env_fingerprint, ranges_text
     from tbi_env.envs import scenarios as sc
     from tbi_env.executor import check_ray_argument, fingerprint_of, make_executor
@@ -529,11 +532,24 @@ def generate_dataset(
     parts.mkdir(parents=True, exist_ok=True)
     (parts / "fingerprint.json").write_text(json.dumps({"fingerprint": fp, "settings": settings}))
     cmd = command if command is not None else " ".join(["python -m agents.full_feedback", *sys.argv[1:]])
-    runs_file = parts / "runs.jsonl"  # one line per invocation that computed scenarios (resumed runs too)
-    earlier = []
-    if done and runs_file.is_file():
-        earlier = [json.loads(x) for x in runs_file.read_text().splitlines() if x.strip()]
+    # Each invocation that computes scenarios keeps its own record, ``run-<i>.json``, rewritten after every
+    # scenario it keeps: a run that is killed (SIGKILL, the machine going away) still leaves what it computed
+    # and how long it had run by then. ``runs.jsonl`` is the older format (written only on a clean exit).
+    earlier: list[dict[str, Any]] = []
+    legacy = parts / "runs.jsonl"
+    if done:
+        if legacy.is_file():
+            earlier = [json.loads(x) for x in legacy.read_text().splitlines() if x.strip()]
+        for f in sorted(parts.glob("run-*.json"), key=lambda f: int(f.stem.split("-")[1])):
+            try:
+                earlier.append(json.loads(f.read_text()))
+            except (OSError, ValueError):
+                pass  # cut short while it was written: that run goes unrecorded
     n_resumed = len(done)
+    # scenarios in the parts that no record accounts for (computed by runs that left none)
+    n_unrecorded = max(0, n_resumed - sum(int(r["n_scenarios_computed"]) for r in earlier))
+    i_run = 1 + max((int(f.stem.split("-")[1]) for f in parts.glob("run-*.json")), default=0)
+    run_file = parts / f"run-{i_run}.json"
 
     ran_on: dict[str, Any] = {}  # the executor's description, once it exists
 
@@ -569,6 +585,7 @@ def generate_dataset(
             for tid, res in ex.map(_feedback_task, todo):
                 keep(int(tid.rsplit("|", 1)[1]), res)
                 n_new += 1
+                atomic_write_text(run_file, json.dumps(this_run(n_new)) + "\n")
                 if bar is not None:
                     bar.update(1)
         finally:
@@ -576,9 +593,6 @@ def generate_dataset(
                 bar.close()
             if own:
                 ex.close()
-            if n_new:  # what this invocation computed, kept for the sidecar of a later, resumed one
-                with runs_file.open("a") as fh:
-                    fh.write(json.dumps(this_run(n_new)) + "\n")
     runs = [*earlier, this_run(len(ks) - n_resumed)]
     arrays: dict[str, np.ndarray] = {}
     for name in ARRAYS:
@@ -621,9 +635,9 @@ def generate_dataset(
         # every invocation that computed scenarios of this file (a resumed run lists the interrupted ones)
         "runs": [{**r, "wall_time_s": round(float(r["wall_time_s"]), 1)} for r in runs],
         "wall_time_s_all_runs": round(sum(float(r["wall_time_s"]) for r in runs), 1),
+        # scenarios whose run left no record (killed before runs kept one): their time is not in the sum above
+        "n_scenarios_unrecorded": n_unrecorded,
     }
-    from agents.model_files import atomic_write_text
-
     atomic_write_text(sidecar_path(out), json.dumps(meta, indent=1) + "\n")
     shutil.rmtree(parts, ignore_errors=True)
     return out

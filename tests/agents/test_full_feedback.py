@@ -157,6 +157,9 @@ def test_generate_dataset__resumes_an_interrupted_run(tmp_path, two_band_env_kwa
 
     def failing(payload):
         if payload[2] == 1:
+            # the record of this run is on disk before it ends (a SIGKILL would leave it too)
+            rec = json.loads((tmp_path / "r.parts" / "run-1.json").read_text())
+            assert (rec["command"], rec["n_scenarios_computed"]) == ("first", 1)
             raise KeyboardInterrupt  # interrupted after scenario 0
         calls.append(payload[2])
         return real(payload)
@@ -182,10 +185,32 @@ def test_generate_dataset__resumes_an_interrupted_run(tmp_path, two_band_env_kwa
     # the sidecar tells both invocations apart: what each computed and how long it took
     assert [(r["command"], r["n_scenarios_computed"]) for r in meta["runs"]] == [("first", 1), ("second", 1)]
     assert meta["command"] == "second" and meta["wall_time_s_all_runs"] >= meta["wall_time_s"]
+    assert meta["n_scenarios_unrecorded"] == 0
     fresh = F.generate_dataset(
         [0, 1], out=tmp_path / "f.npz", env_kwargs=two_band_env_kwargs, n_workers=1, resume=False
     )
     assert p.read_bytes() == fresh.read_bytes()
+
+
+def test_generate_dataset__counts_the_scenarios_no_run_record_accounts_for(
+    tmp_path, two_band_env_kwargs, monkeypatch
+):
+    real = F._feedback_task
+
+    def failing(payload):
+        if payload[2] == 1:
+            raise KeyboardInterrupt
+        return real(payload)
+
+    monkeypatch.setattr(F, "_feedback_task", failing)
+    with pytest.raises(KeyboardInterrupt):
+        F.generate_dataset([0, 1], out=tmp_path / "r.npz", env_kwargs=two_band_env_kwargs, n_workers=1)
+    (tmp_path / "r.parts" / "run-1.json").unlink()  # as if that run had been killed before it kept a record
+    monkeypatch.setattr(F, "_feedback_task", real)
+    p = F.generate_dataset([0, 1], out=tmp_path / "r.npz", env_kwargs=two_band_env_kwargs, n_workers=1)
+    meta = json.loads(F.sidecar_path(p).read_text())
+    assert [r["n_scenarios_computed"] for r in meta["runs"]] == [1]
+    assert meta["n_scenarios_unrecorded"] == 1
 
 
 def test_generate_dataset__ray_address_and_executor_exclude_each_other(tmp_path, two_band_env_kwargs):
