@@ -612,6 +612,107 @@ def observation_limited_reference(
     return out
 
 
+def data_curve(
+    layout: ObservationLayout,
+    obs,
+    rewards,
+    actions,
+    *,
+    sizes: Sequence[int],
+    known=None,
+    held_out: float = 0.2,
+    seed: int = 0,
+    fitters: Mapping[str, Fitter] | None = None,
+) -> dict[str, Any]:
+    """Mean table reward of each fitted policy on a held-out part against the number of training scenarios.
+
+    Answers whether a fitted baseline (and so the observation-limited reference) is still limited by the
+    size of the dataset. The first ``round(held_out * n_s)`` scenarios of
+    ``numpy.random.default_rng(seed).permutation(n_s)`` are held out; the policies are fitted on the first
+    ``n`` of the rest (nested subsets, one per entry of ``sizes``) and scored on the held-out scenarios by
+    table lookup.
+
+    Parameters
+    ----------
+    layout, obs, rewards, actions
+        As in :func:`observation_limited_reference`: ``obs`` (n_s, n_obs), ``rewards`` (n_s, n_a) [-],
+        ``actions`` (n_a, n_bands).
+    sizes : sequence of int
+        Training-set sizes, increasing, each in 2 .. the scenarios not held out.
+    known : (n_s, n_a) bool array, optional
+        Which table entries are known (passed to the fitters).
+    held_out : float
+        Fraction of the scenarios held out, in (0, 1) [-].
+    seed : int
+        Seed of the permutation (and of the fitters' folds).
+
+    Returns
+    -------
+    dict
+        ``{"held_out": n_h, "sizes": [...], "mean": {name: [mean per size]}, "do_nothing_mean",
+        "oracle_mean_best_known"}`` (the last two on the held-out scenarios; the oracle's is the best
+        *known* reward of each scenario where ``known`` is given).
+
+    Examples
+    --------
+    A constant action fitted on the training scenarios scores the held-out mean of their best column:
+
+        >>> import numpy as np
+        >>> from agents.fitted import ConstantActionPolicy, ObservationLayout, data_curve
+        >>> lay = ObservationLayout(bands=((1.0, 5.0),), n_obs=2, rms_index=(0,), rms_scale_mm=(1.0,),
+        ...                         speed_index=1, speed_scale_kmh=100.0, speed_offset_kmh=300.0)
+        >>> acts = np.array([[0], [1], [2]])
+        >>> rng = np.random.default_rng(0)
+        >>> obs = rng.normal(size=(50, 2)).astype(np.float32)
+        >>> r = rng.normal(size=(50, 3))
+        >>> const = {"c": lambda o, rr, k=None: ConstantActionPolicy(lay, acts[int(np.argmax(rr.mean(0)))])}
+        >>> cur = data_curve(lay, obs, r, acts, sizes=[40], fitters=const)
+        >>> cur["held_out"], cur["sizes"]
+        (10, [40])
+        >>> perm = np.random.default_rng(0).permutation(50)
+        >>> test, pool = perm[:10], perm[10:]
+        >>> bool(cur["mean"]["c"][0] == r[test, np.argmax(r[pool].mean(0))].mean())
+        True
+    """
+    r = _table(rewards)
+    o = np.asarray(obs, dtype=np.float32)
+    acts = np.asarray(actions, dtype=np.int64)
+    n_s = r.shape[0]
+    if isinstance(held_out, bool) or not isinstance(held_out, (int, float)) or not 0.0 < held_out < 1.0:
+        raise ValueError(f"held_out must be a fraction in (0, 1), got {held_out!r}")
+    n_h = int(round(held_out * n_s))
+    n_pool = n_s - n_h
+    if n_h < 1 or n_pool < 2:
+        raise ValueError(
+            f"held_out={held_out} of {n_s} scenarios leaves {n_h} held out and {n_pool} to fit on"
+        )
+    sz = [int(n) for n in sizes]
+    if not sz or any(isinstance(n, bool) for n in sizes):
+        raise ValueError(f"sizes must be a non-empty list of integers, got {sizes!r}")
+    if any(b <= a for a, b in zip(sz, sz[1:], strict=False)) or sz[0] < 2 or sz[-1] > n_pool:
+        raise ValueError(f"sizes must increase within 2..{n_pool} (the scenarios not held out), got {sz}")
+    perm = np.random.default_rng(seed).permutation(n_s)
+    test, pool = perm[:n_h], perm[n_h:]
+    kn = None if known is None else np.asarray(known, dtype=bool)
+    fits = dict(fitters) if fitters is not None else _fitters(layout, acts, seed=seed)
+    means: dict[str, list[float]] = {name: [] for name in fits}
+    for n in sz:
+        tr = pool[:n]
+        for name, fit in fits.items():
+            pol = fit(o[tr], r[tr], None if kn is None else kn[tr])
+            rows = _action_rows(pol, o[test], layout.n_choices)
+            means[name].append(float(r[test, rows].mean()))
+    leave = int(np.flatnonzero(~acts.any(axis=1))[0])
+    best = np.where(kn[test], r[test], -np.inf) if kn is not None else r[test]
+    return {
+        "held_out": n_h,
+        "sizes": sz,
+        "mean": means,
+        "do_nothing_mean": float(r[test, leave].mean()),
+        "oracle_mean_best_known": float(best.max(axis=1).mean()),
+    }
+
+
 def fit_all(
     ds, layout: ObservationLayout, *, n_folds: int = 5, seed: int = 0, tol: float = 0.0, unknown: str = "cap"
 ):
@@ -811,8 +912,21 @@ def main(argv=None) -> int:
         help="rewards neither exact nor solved: the estimate capped at the scenario's best known reward "
         "(default) or the raw estimate",
     )
+    ap.add_argument(
+        "--curve",
+        default=None,
+        metavar="SIZES",
+        help="also fit on nested subsets of these sizes (comma-separated, increasing) and score them on a "
+        "held-out fifth of the scenarios: report.json's data_curve (is the reference limited by the data?)",
+    )
     args = ap.parse_args(argv)
     try:
+        sizes = None
+        if args.curve is not None:
+            try:
+                sizes = [int(x) for x in args.curve.split(",") if x.strip()]
+            except ValueError:
+                raise ValueError(f"--curve must be comma-separated integers, got {args.curve!r}") from None
         if args.folds < 2:
             raise ValueError(f"--folds must be >= 2, got {args.folds}")
         if not (math.isfinite(args.tol) and args.tol >= 0):
@@ -828,6 +942,17 @@ def main(argv=None) -> int:
         pols, report = fit_all(
             ds, layout, n_folds=args.folds, seed=args.seed, tol=args.tol, unknown=args.unknown
         )
+        if sizes is not None:
+            rows = usable_rows(ds)
+            report["data_curve"] = data_curve(
+                layout,
+                np.asarray(ds.obs)[rows],
+                reward_table(ds, unknown=args.unknown)[rows],
+                ds.actions,
+                sizes=sizes,
+                known=np.asarray(ds.known)[rows],
+                seed=args.seed,
+            )
         src = {k: ds.meta.get(k) for k in ("sha256", "file", "split", "scenarios", "env_kwargs")}
         args.out.mkdir(parents=True, exist_ok=True)
         for name, pol in pols.items():
@@ -846,6 +971,11 @@ def main(argv=None) -> int:
         + ", ".join(f"{k} {v:.3f}" for k, v in ref["out_of_fold_mean"].items())
         + f"; reduced action set {report['reduced_action_set']['n']} actions -> {args.out}"
     )
+    if "data_curve" in report:
+        cur = report["data_curve"]
+        for name, v in cur["mean"].items():
+            pts = ", ".join(f"{n}: {m:.3f}" for n, m in zip(cur["sizes"], v, strict=True))
+            print(f"data curve ({cur['held_out']} held out) {name}: {pts}")
     return 0
 
 

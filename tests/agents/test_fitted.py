@@ -183,5 +183,59 @@ def test_fit_all_and_cli_on_a_real_dataset(tmp_path, two_band_env_kwargs, capsys
         assert report["in_sample_mean"][name] <= report["oracle_mean_best_known"] + 1e-12
     assert 0 in report["reduced_action_set"]["indices"]
     assert "out-of-fold" in capsys.readouterr().out
+    assert FT.main([str(p), "--out", str(tmp_path / "fit"), "--folds", "2", "--curve", "2,4"]) == 0
+    cur = json.loads((tmp_path / "fit" / "report.json").read_text())["data_curve"]
+    assert cur["held_out"] == 1 and cur["sizes"] == [2, 4] and len(cur["mean"]["ridge-greedy"]) == 2
+    assert "data curve (1 held out) ridge-greedy" in capsys.readouterr().out
+    assert FT.main([str(p), "--out", str(tmp_path / "fit"), "--curve", "2,x"]) == 2
+    assert FT.main([str(p), "--out", str(tmp_path / "fit"), "--curve", "2,6"]) == 2
     assert FT.main([str(p), "--out", str(tmp_path / "fit"), "--folds", "1"]) == 2
     assert FT.main([str(tmp_path / "missing.npz"), "--out", str(tmp_path / "fit")]) == 2
+
+
+def test_data_curve__nested_fits_scored_on_the_held_out_part(layout, make_obs):
+    rng = np.random.default_rng(8)
+    obs, rms = _obs(make_obs, rng, 300)
+    r, acts, opt = _planted(layout.band_rms_mm(obs))
+    cur = FT.data_curve(layout, obs, r, acts, sizes=[4, 30, 240], seed=3)
+    assert cur["held_out"] == 60 and cur["sizes"] == [4, 30, 240]
+    perm = np.random.default_rng(3).permutation(300)
+    test, pool = perm[:60], perm[60:]
+    # independently: the threshold rule tuned on the 240 scenarios, scored on the 60
+    pol = FT.tune_threshold(layout, obs[pool], r[pool])
+    rows = action_index(pol.predict(obs[test])[0], 3)
+    assert cur["mean"]["threshold-fitted"][-1] == r[test, rows].mean()
+    best = r[test, action_index(opt[test], 3)].mean()
+    assert cur["oracle_mean_best_known"] == pytest.approx(best)  # the planted optimum is the row maximum
+    assert cur["do_nothing_mean"] == r[test, 0].mean()
+    # the planted rule is learnable: more data helps the threshold and the ridge fit and no fit beats the best
+    for name in ("threshold-fitted", "ridge-greedy"):
+        assert cur["mean"][name][-1] > cur["mean"][name][0]
+        assert max(cur["mean"][name]) <= best + 1e-12
+    assert cur["mean"]["threshold-fitted"][-1] >= best - 0.05
+
+
+@pytest.mark.parametrize(
+    ("kw", "message"),
+    [
+        ({"sizes": []}, "non-empty"),
+        ({"sizes": [10, 10]}, "increase"),
+        ({"sizes": [1]}, "increase"),
+        ({"sizes": [41]}, "within 2..40"),
+        ({"sizes": [10], "held_out": 1.0}, "fraction"),
+        ({"sizes": [10], "held_out": 0.001}, "leaves 0 held out"),
+    ],
+)
+def test_data_curve__bad_arguments(layout, make_obs, kw, message):
+    rng = np.random.default_rng(9)
+    obs, rms = _obs(make_obs, rng, 50)
+    r, acts, _ = _planted(layout.band_rms_mm(obs))
+    with pytest.raises(ValueError, match=message):
+        FT.data_curve(layout, obs, r, acts, **kw)
+
+
+def test_docstring_examples_hold():
+    import doctest
+
+    result = doctest.testmod(FT, optionflags=doctest.ELLIPSIS)
+    assert result.attempted > 0 and result.failed == 0
