@@ -191,14 +191,15 @@ def _solve_all(
     those of the single-passage :func:`tbi_env.simulate`, bit for bit.
     """
     from tbi_env import simulate_batch
-    from tbi_env.physics.batched import LANES
+    from tbi_env.physics.batched import LANES, check_threads
 
     if not profiles:
         return []
     passages = [{"irregularity": p} for p in profiles]
     # full lane groups on the lane kernel, the remainder one by one: a lane group of fewer passages costs
-    # nearly what a full one does (bench/batch.py); the bits are the same either way
-    n_lanes = (len(passages) // LANES) * LANES if len(passages) >= LANES * (n_threads or 1) else 0
+    # nearly what a full one does (bench/batch.py); the bits are the same either way. None: the batch's own
+    # default thread count, so that every thread gets a full group
+    n_lanes = (len(passages) // LANES) * LANES if len(passages) >= LANES * check_threads(n_threads) else 0
     out: list = []
     for part, grouping in ((passages[:n_lanes], "lanes"), (passages[n_lanes:], "auto")):
         if part:

@@ -117,3 +117,29 @@ def test_superposition_check__runs_on_batched_solves(fast_env_kwargs):
     out = superposition_check(fast_env_kwargs, scenarios=[3], n_actions=2)
     assert out["contact_kept"]["n"] + out["contact_lost"]["n"] == 3
     assert max(out["superposed_vs_linear_solve_max_rel_error"].values()) < 1e-6
+
+
+@pytest.mark.parametrize(
+    ("n_threads", "cpus", "lane_groups"), [(1, 4, True), (None, 2, True), (None, 3, False)]
+)
+def test_solve_all__full_lane_groups_for_every_thread(monkeypatch, n_threads, cpus, lane_groups):
+    """2 lane groups and 3 passages: the lane kernel gets the groups only where every thread has one
+    (n_threads=None: the batch's default thread count, here ``cpus``); the rest goes one by one ("auto")."""
+    import tbi_env
+    from agents import oracle as O
+    from tbi_env.physics import batched
+
+    monkeypatch.setattr(batched, "default_threads", lambda: cpus)
+    calls = []
+
+    def fake(part, **kw):
+        calls.append((len(part), kw["grouping"], kw["n_threads"]))
+        return [None] * len(part)
+
+    monkeypatch.setattr(tbi_env, "simulate_batch", fake)
+    n_groups = 2 * batched.LANES
+    assert len(O._solve_all({}, list(range(n_groups + 3)), n_threads=n_threads)) == n_groups + 3
+    if lane_groups:
+        assert calls == [(n_groups, "lanes", n_threads), (3, "auto", n_threads)]
+    else:
+        assert calls == [(n_groups + 3, "auto", n_threads)]
