@@ -686,9 +686,10 @@ def data_curve(
         raise ValueError(
             f"held_out={held_out} of {n_s} scenarios leaves {n_h} held out and {n_pool} to fit on"
         )
-    sz = [int(n) for n in sizes]
-    if not sz or any(isinstance(n, bool) for n in sizes):
+    sz = list(sizes)
+    if not sz or any(isinstance(n, bool) or not isinstance(n, (int, np.integer)) for n in sz):
         raise ValueError(f"sizes must be a non-empty list of integers, got {sizes!r}")
+    sz = [int(n) for n in sz]
     if any(b <= a for a, b in zip(sz, sz[1:], strict=False)) or sz[0] < 2 or sz[-1] > n_pool:
         raise ValueError(f"sizes must increase within 2..{n_pool} (the scenarios not held out), got {sz}")
     perm = np.random.default_rng(seed).permutation(n_s)

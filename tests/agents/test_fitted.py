@@ -219,6 +219,8 @@ def test_data_curve__nested_fits_scored_on_the_held_out_part(layout, make_obs):
     ("kw", "message"),
     [
         ({"sizes": []}, "non-empty"),
+        ({"sizes": [10, 20.5]}, "integers"),
+        ({"sizes": [True, 10]}, "integers"),
         ({"sizes": [10, 10]}, "increase"),
         ({"sizes": [1]}, "increase"),
         ({"sizes": [41]}, "within 2..40"),
