@@ -703,15 +703,24 @@ def data_curve(
             pol = fit(o[tr], r[tr], None if kn is None else kn[tr])
             rows = _action_rows(pol, o[test], layout.n_choices)
             means[name].append(float(r[test, rows].mean()))
-    leave = int(np.flatnonzero(~acts.any(axis=1))[0])
-    best = np.where(kn[test], r[test], -np.inf) if kn is not None else r[test]
+    leave = _do_nothing_row(acts)
     return {
         "held_out": n_h,
         "sizes": sz,
         "mean": means,
         "do_nothing_mean": float(r[test, leave].mean()),
-        "oracle_mean_best_known": float(best.max(axis=1).mean()),
+        "oracle_mean_best_known": float(_best_known(r[test], None if kn is None else kn[test]).mean()),
     }
+
+
+def _do_nothing_row(actions: np.ndarray) -> int:
+    """Row of the all-zero action (do nothing) in ``actions`` (n_a, n_bands)."""
+    return int(np.flatnonzero(~actions.any(axis=1))[0])
+
+
+def _best_known(r: np.ndarray, known: np.ndarray | None) -> np.ndarray:
+    """(n_s,) the best reward of each scenario among its known entries (all of them if ``known`` is None)."""
+    return (r if known is None else np.where(known, r, -np.inf)).max(axis=1)
 
 
 def fit_all(
@@ -739,8 +748,8 @@ def fit_all(
         a = _action_rows(pol, o, layout.n_choices)
         in_sample[name] = float(_lookup(r, a).mean())
         known_in[name] = float(_lookup(known, a).mean())
-    leave = int(np.flatnonzero(~acts.any(axis=1))[0])
-    oracle_known = np.where(known, r, -np.inf).max(axis=1)
+    leave = _do_nothing_row(acts)
+    oracle_known = _best_known(r, known)
     reduced = reduced_action_set(r, tol=tol, always=(leave,), eligible=known)
     report = {
         "dataset_sha256": ds.meta.get("sha256"),

@@ -537,10 +537,11 @@ def generate_dataset(
     # and how long it had run by then. ``runs.jsonl`` is the older format (written only on a clean exit).
     earlier: list[dict[str, Any]] = []
     legacy = parts / "runs.jsonl"
+    records = sorted((int(f.stem.split("-")[1]), f) for f in parts.glob("run-*.json"))  # (i, path)
     if done:
         if legacy.is_file():
             earlier = [json.loads(x) for x in legacy.read_text().splitlines() if x.strip()]
-        for f in sorted(parts.glob("run-*.json"), key=lambda f: int(f.stem.split("-")[1])):
+        for _, f in records:
             try:
                 earlier.append(json.loads(f.read_text()))
             except (OSError, ValueError):
@@ -548,8 +549,7 @@ def generate_dataset(
     n_resumed = len(done)
     # scenarios in the parts that no record accounts for (computed by runs that left none)
     n_unrecorded = max(0, n_resumed - sum(int(r["n_scenarios_computed"]) for r in earlier))
-    i_run = 1 + max((int(f.stem.split("-")[1]) for f in parts.glob("run-*.json")), default=0)
-    run_file = parts / f"run-{i_run}.json"
+    run_file = parts / f"run-{1 + (records[-1][0] if records else 0)}.json"
 
     ran_on: dict[str, Any] = {}  # the executor's description, once it exists
 
